@@ -1,0 +1,177 @@
+"""Symbolic composite neural DSC controller: steps 1-3 of SPEC.md.
+
+``build_controller`` returns one ``casadi.Function`` that maps the measurements, the
+reference and the controller state to the voltage and the controller state
+derivative, plus the named internal signals (for plots and identity tests). It uses
+only the nominal model (``cfg.controller.nominal``).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .config import Config, DeadZone, Rbf
+from .layout import CONTROLLER_STATES, StateLayout
+from .plant import lugre, rigid_body
+
+__all__ = ["rbf_basis", "dead_zone_inverse", "build_controller", "build_controller_init", "SIGNALS"]
+
+#: internal signals returned by the controller Function after voltage and xc_dot
+SIGNALS = (
+    "x2d", "x3d_star", "x3d", "s1", "s2", "s3", "v1", "v2", "v3", "z1nn", "z2nn",
+    "phi", "friction_hat", "b2", "f2", "f3_hat", "x2c_dot", "x3c_dot",
+)
+
+
+def rbf_centers(rbf: Rbf) -> np.ndarray:
+    """The N scalar centres c_j, evenly spaced on center_range."""
+    lo, hi = rbf.center_range
+    return np.linspace(lo, hi, rbf.nodes)
+
+
+def rbf_basis(rbf: Rbf, dim: int) -> ca.Function:
+    """X (dim) -> phi (N): Gaussian basis (14) with centres c_j * 1 and one width."""
+    X = ca.SX.sym("X", dim)
+    c = rbf_centers(rbf)
+    # ||X - c_j 1||^2 for every j, as an (N,) column
+    d2 = ca.vertcat(*[ca.sumsqr(X - cj) for cj in c])
+    phi = ca.exp(-d2 / (2 * rbf.width**2))
+    return ca.Function("rbf", [X], [phi], ["X"], ["phi"])
+
+
+def dead_zone_inverse(dz: DeadZone, eps: float = 0.0) -> ca.Function:
+    """tau* -> v*, the certainty-equivalence inverse (3)-(4).
+
+    delta switches on the sign of the requested torque tau* (SPEC.md).
+    """
+    n = len(dz.slope_right)
+    tau = ca.SX.sym("tau", n)
+    mr, ml, br, bl = (np.asarray(a) for a in (dz.slope_right, dz.slope_left, dz.break_right, dz.break_left))
+    right = (tau + mr * br) / mr
+    left = (tau + ml * bl) / ml
+    if eps == 0:
+        v = ca.if_else(tau >= 0, right, left)
+    else:
+        delta = 0.5 * (1 + ca.tanh(tau / eps))
+        v = delta * right + (1 - delta) * left
+    return ca.Function("dead_zone_inverse", [tau], [v], ["tau"], ["v"])
+
+
+def _controller_states(layout: StateLayout) -> dict[str, ca.SX]:
+    """Symbols of the controller state, in layout order (matrices are N x n)."""
+    syms = {}
+    for name in CONTROLLER_STATES:
+        shp = layout.shape(name)
+        syms[name] = ca.SX.sym(name, *shp) if len(shp) == 2 else ca.SX.sym(name, shp[0])
+    return syms
+
+
+def _flatten(parts: dict[str, ca.SX]) -> ca.SX:
+    return ca.vertcat(*[ca.vec(parts[name]) for name in CONTROLLER_STATES])
+
+
+def build_controller(cfg: Config) -> ca.Function:
+    """(q, qdot, current, q_ref, qdot_ref, xc) -> (voltage, xc_dot, *SIGNALS)."""
+    c, nom, eps = cfg.controller, cfg.controller.nominal, cfg.simulation.smoothing
+    n, N = cfg.n, c.rbf.nodes
+    layout = StateLayout(n, N)
+    k1, k2, k3 = c.k
+    tau2, tau3 = c.tau
+    g1, g2 = c.gamma
+    d1, d2 = c.delta
+    gz1, gz2 = c.gamma_z
+    b1, b2g = c.beta
+    nk = nom.motor.gear_ratio * nom.motor.torque_constant
+    Ln, Rn, kbn = nom.motor.inductance, nom.motor.resistance, nom.motor.back_emf_constant
+
+    q, qd, i = (ca.SX.sym(s, n) for s in ("q", "qdot", "current"))
+    qr, qdr = ca.SX.sym("q_ref", n), ca.SX.sym("qdot_ref", n)
+    xs = _controller_states(layout)
+    x2c, x3c, z1, z2, z3 = (xs[s] for s in ("x2c", "x3c", "z1", "z2", "z3"))
+    x2h, x3h, mu1, mu2, zh, W1, W2 = (xs[s] for s in ("x2hat", "x3hat", "mu1", "mu2", "zhat", "W1", "W2"))
+
+    # Step 1, (15)-(21)
+    s1 = q - qr
+    x2d = qdr - k1 * s1  # (17)
+    x2c_dot = (x2d - x2c) / tau2  # (18)
+    z1_dot = -k1 * z1 + z2 + (x2c - x2d)  # (20)
+    v1 = s1 - z1  # (21)
+
+    # Step 2, (23)-(35)
+    s2 = qd - x2c
+    phi = rbf_basis(c.rbf, 5 * n)(ca.vertcat(q, qd, i, qr, qdr))  # (14), X1 = X2
+    Mn, Cn, Gn = rigid_body(nom.links, "rigid_body_nominal")(q, qd)
+    gn = ca.inv(Mn)
+    b2 = nk * gn
+    f2 = ca.mtimes(gn, ca.mtimes(Cn, qd) + Gn)
+    zh_dot, Tf_obs = lugre(nom.friction, eps, "lugre_observer")(qd, zh)
+    Tf_hat = Tf_obs if c.friction_compensation == "observer" else ca.SX.zeros(n)
+    W1phi = ca.mtimes(W1.T, phi)
+    # (25); b2^-1 = M_n / (n k_t)
+    x3d_star = ca.mtimes(Mn, -W1phi - mu1 + ca.mtimes(gn, Tf_hat) + f2 + x2c_dot - s1 - k2 * s2) / nk
+    if c.dead_zone_inverse:  # (3)-(4) on tau* = n k_t x3d*
+        x3d = dead_zone_inverse(nom.dead_zone, eps)(nk * x3d_star) / nk
+    else:
+        x3d = x3d_star
+    x3c_dot = (x3d - x3c) / tau3  # (26)
+    z2_dot = ca.mtimes(b2, z3 + x3c - x3d) - z1 - k2 * z2  # (28)
+    v2 = s2 - z2  # (29)
+    z1nn = qd - x2h  # (31)
+    x2h_dot = ca.mtimes(b2, i) - f2 - ca.mtimes(gn, Tf_hat) + W1phi + mu1 + b1 * z1nn  # (32)
+    e2 = v2 + gz1 * z1nn
+    W1_dot = g1 * (ca.mtimes(phi, e2.T) - d1 * W1)  # (34) as (50)
+    mu1_dot = c.nu_mu * e2  # (35)
+
+    # Step 3, (36)-(47)
+    s3 = i - x3c
+    f3_hat = -(Rn * i + kbn * qd) / Ln if c.electrical_feedforward else ca.SX.zeros(n)
+    W2phi = ca.mtimes(W2.T, phi)
+    u = Ln * (-f3_hat - W2phi - mu2 - k3 * s3 - ca.mtimes(b2.T, s2) + x3c_dot)  # (38)
+    z3_dot = -k3 * z3 - ca.mtimes(b2.T, z2)  # (40)
+    v3 = s3 - z3  # (41)
+    z2nn = i - x3h  # (43)
+    x3h_dot = f3_hat + W2phi + mu2 + u / Ln + b2g * z2nn  # (44)
+    e3 = v3 + gz2 * z2nn
+    W2_dot = g2 * (ca.mtimes(phi, e3.T) - d2 * W2)  # (46)
+    mu2_dot = c.nu_mu * e3  # (47)
+
+    derivs = dict(
+        x2c=x2c_dot, x3c=x3c_dot, z1=z1_dot, z2=z2_dot, z3=z3_dot, x2hat=x2h_dot,
+        x3hat=x3h_dot, mu1=mu1_dot, mu2=mu2_dot, zhat=zh_dot, W1=W1_dot, W2=W2_dot,
+    )
+    xc = _flatten(xs)
+    signals = dict(
+        x2d=x2d, x3d_star=x3d_star, x3d=x3d, s1=s1, s2=s2, s3=s3, v1=v1, v2=v2, v3=v3,
+        z1nn=z1nn, z2nn=z2nn, phi=phi, friction_hat=Tf_hat, b2=b2, f2=f2, f3_hat=f3_hat,
+        x2c_dot=x2c_dot, x3c_dot=x3c_dot,
+    )
+    return ca.Function(
+        "controller",
+        [q, qd, i, qr, qdr, xc],
+        [u, _flatten(derivs)] + [signals[s] for s in SIGNALS],
+        ["q", "qdot", "current", "q_ref", "qdot_ref", "xc"],
+        ["voltage", "xc_dot", *SIGNALS],
+    )
+
+
+def build_controller_init(cfg: Config, controller: ca.Function | None = None) -> ca.Function:
+    """(q, qdot, current, q_ref, qdot_ref) -> xc(0), per SPEC.md.
+
+    x2c(0) = x2d(0); then x3c(0) = x3d(0) with that x2c (so xdot_2c(0) = 0);
+    x2hat(0) = qdot(0), x3hat(0) = current(0); everything else zero.
+    """
+    n, N = cfg.n, cfg.controller.rbf.nodes
+    layout = StateLayout(n, N)
+    ctrl = controller if controller is not None else build_controller(cfg)
+    q, qd, i = (ca.SX.sym(s, n) for s in ("q", "qdot", "current"))
+    qr, qdr = ca.SX.sym("q_ref", n), ca.SX.sym("qdot_ref", n)
+    zeros = {s: ca.SX.zeros(*layout.shape(s)) for s in CONTROLLER_STATES}
+    x2d = qdr - cfg.controller.k[0] * (q - qr)
+    xs = dict(zeros, x2c=x2d, x2hat=qd, x3hat=i)
+    x3d = ctrl(q=q, qdot=qd, current=i, q_ref=qr, qdot_ref=qdr, xc=_flatten(xs))["x3d"]
+    xs["x3c"] = x3d
+    return ca.Function(
+        "controller_init", [q, qd, i, qr, qdr], [_flatten(xs)],
+        ["q", "qdot", "current", "q_ref", "qdot_ref"], ["xc0"],
+    )

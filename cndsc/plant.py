@@ -1,0 +1,132 @@
+"""Symbolic plant: rigid body (55)-(57), LuGre friction (8)-(11), dead zone (2),
+motor electrical dynamics (1) and the load disturbance.
+
+Every builder takes parameters (dataclasses from :mod:`cndsc.config`) and returns a
+named ``casadi.Function`` with no free symbols. Sizes come from the parameters.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .config import DeadZone, Disturbance, Friction, Links, Motor, Plant
+
+__all__ = [
+    "smooth_abs",
+    "smooth_relu",
+    "rigid_body",
+    "lugre",
+    "dead_zone",
+    "motor",
+    "disturbance",
+    "build_plant",
+]
+
+
+# --- non-smooth primitives (exact when eps == 0; see docs/paper-map.md) ------------
+
+
+def smooth_abs(x, eps: float):
+    """|x|, or x*tanh(x/eps) when eps > 0."""
+    return ca.fabs(x) if eps == 0 else x * ca.tanh(x / eps)
+
+
+def smooth_relu(y, eps: float):
+    """max(y, 0), or the softplus eps*log(1 + exp(y/eps)) written overflow-free."""
+    if eps == 0:
+        return ca.fmax(y, 0)
+    return ca.fmax(y, 0) + eps * ca.log1p(ca.exp(-ca.fabs(y) / eps))
+
+
+# --- builders ------------------------------------------------------------------------
+
+
+def rigid_body(links: Links, name: str = "rigid_body") -> ca.Function:
+    """(q, qdot) -> (M, C, G) of the two-link arm, eqs. (55)-(57)."""
+    n = len(links.mass)
+    if n != 2:
+        raise ValueError("the two-link arm model needs exactly 2 joints")
+    (m1, m2), (r1, r2), g = links.mass, links.length, links.gravity
+    q = ca.SX.sym("q", n)
+    qd = ca.SX.sym("qdot", n)
+    c2, s2 = ca.cos(q[1]), ca.sin(q[1])
+    M12 = m2 * r2**2 + m2 * r1 * r2 * c2
+    M = ca.blockcat(
+        [[(m1 + m2) * r1**2 + m2 * r2**2 + 2 * m2 * r1 * r2 * c2, M12], [M12, m2 * r2**2]]
+    )
+    h = m2 * r1 * r2 * s2
+    C = ca.blockcat([[-h * qd[1], -h * (qd[0] + qd[1])], [h * qd[0], 0]])
+    c12 = ca.cos(q[0] + q[1])
+    # (57) as printed (m1 r2 + m2 r1): still a potential's gradient, see SPEC.md
+    G = ca.vertcat((m1 * r2 + m2 * r1) * g * ca.cos(q[0]) + m2 * r2 * g * c12, m2 * r2 * g * c12)
+    return ca.Function(name, [q, qd], [M, C, G], ["q", "qdot"], ["M", "C", "G"])
+
+
+def lugre(fr: Friction, eps: float = 0.0, name: str = "lugre") -> ca.Function:
+    """(qdot, zeta) -> (zeta_dot, T_f): LuGre bristle model (8), (9), (11) per joint."""
+    n = len(fr.coulomb)
+    qd = ca.SX.sym("qdot", n)
+    zeta = ca.SX.sym("zeta", n)
+    Fc, Fs, vs = (np.asarray(a) for a in (fr.coulomb, fr.static, fr.stribeck_velocity))
+    s0, s1, s2 = (np.asarray(a) for a in (fr.sigma0, fr.sigma1, fr.sigma2))
+    h = (Fc + (Fs - Fc) * ca.exp(-((qd / vs) ** 2))) / s0  # (11)
+    zdot = qd - smooth_abs(qd, eps) * zeta / h  # (9)
+    Tf = s0 * zeta + s1 * zdot + s2 * qd  # (8)
+    return ca.Function(name, [qd, zeta], [zdot, Tf], ["qdot", "zeta"], ["zeta_dot", "T_f"])
+
+
+def dead_zone(dz: DeadZone, eps: float = 0.0, name: str = "dead_zone") -> ca.Function:
+    """v -> D(v), the input dead zone (2) per joint."""
+    n = len(dz.slope_right)
+    v = ca.SX.sym("v", n)
+    mr, ml, br, bl = (np.asarray(a) for a in (dz.slope_right, dz.slope_left, dz.break_right, dz.break_left))
+    if eps == 0:
+        D = ca.if_else(v >= br, mr * (v - br), ca.if_else(v <= bl, ml * (v - bl), 0))
+    else:
+        D = mr * smooth_relu(v - br, eps) - ml * smooth_relu(bl - v, eps)
+    return ca.Function(name, [v], [D], ["v"], ["D"])
+
+
+def motor(mo: Motor, n: int, name: str = "motor") -> ca.Function:
+    """(current, qdot, u) -> di/dt from L di/dt + R i + k_b qdot = u, eq. (1)."""
+    i = ca.SX.sym("current", n)
+    qd = ca.SX.sym("qdot", n)
+    u = ca.SX.sym("u", n)
+    di = (u - mo.resistance * i - mo.back_emf_constant * qd) / mo.inductance
+    return ca.Function(name, [i, qd, u], [di], ["current", "qdot", "u"], ["current_dot"])
+
+
+def disturbance(dist: Disturbance, name: str = "disturbance") -> ca.Function:
+    """t -> T_L(t) = a * sin(2 pi f t)."""
+    t = ca.SX.sym("t")
+    a, f = np.asarray(dist.amplitude), np.asarray(dist.frequency)
+    return ca.Function(name, [t], [a * ca.sin(2 * np.pi * f * t)], ["t"], ["T_L"])
+
+
+def build_plant(p: Plant, eps: float = 0.0) -> ca.Function:
+    """The true plant, eq. (54): (t, x, u) -> (xdot, qddot, torque, friction, tau_net).
+
+    x = [q; qdot; current; zeta] (4n). ``tau_net`` is the right side of
+    M(q) qddot = tau_net, used as the algebraic equation by IDAS.
+    """
+    n = len(p.links.mass)
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", 4 * n)
+    u = ca.SX.sym("u", n)
+    q, qd, i, zeta = ca.vertsplit(x, n)
+    M, C, G = rigid_body(p.links)(q, qd)
+    zdot, Tf = lugre(p.friction, eps)(qd, zeta)
+    v = p.motor.gear_ratio * p.motor.torque_constant * i  # v = n k_t i
+    torque = dead_zone(p.dead_zone, eps)(v)
+    tau_net = torque - ca.mtimes(C, qd) - Tf - G - disturbance(p.disturbance)(t)
+    qdd = ca.solve(M, tau_net)
+    di = motor(p.motor, n)(i, qd, u)
+    xdot = ca.vertcat(qd, qdd, di, zdot)
+    return ca.Function(
+        "plant",
+        [t, x, u],
+        [xdot, qdd, torque, Tf, tau_net, M],
+        ["t", "x", "u"],
+        ["xdot", "qddot", "torque", "friction", "tau_net", "M"],
+    )
