@@ -1,0 +1,138 @@
+"""Command line: ``cndsc simulate | presets | config``.
+
+Exit codes: 0 success, 1 failed integration (partial results kept), 2 bad input.
+User errors print one line naming the key, value or file; never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .config import INTEGRATORS, SCIPY_METHODS, ConfigError, load_config, preset_description, preset_names, to_toml
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors: usage line + message, exit 2
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"cndsc: error: {message}\n")
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", help="shipped preset (default: case1; see `cndsc presets`)")
+    p.add_argument("--config", metavar="FILE", help="TOML file applied on top of the preset")
+    p.add_argument("--set", dest="sets", metavar="KEY=VALUE", action="append", default=[],
+                   help="override one key with a TOML value, e.g. controller.beta=[50,50]")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="cndsc", description="Composite neural DSC of a voltage-driven 2-link arm.")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sim = sub.add_parser("simulate", help="simulate the closed loop and write results and figures")
+    _add_config_args(sim)
+    sim.add_argument("--integrator", choices=INTEGRATORS, help="default: simulation.integrator")
+    sim.add_argument("--method", choices=SCIPY_METHODS, help="solve_ivp method for --integrator scipy")
+    sim.add_argument("--t-final", type=float, metavar="T", help="simulated time [s]")
+    sim.add_argument("--out", metavar="DIR", help="output folder (default runs/<preset>)")
+    sim.add_argument("--no-plot", action="store_true", help="skip the figures")
+
+    sub.add_parser("presets", help="list the shipped presets")
+
+    cfg = sub.add_parser("config", help="print the resolved configuration as TOML")
+    _add_config_args(cfg)
+    return ap
+
+
+def _resolve(args) -> "Config":  # noqa: F821
+    sets = list(args.sets)
+    for flag, key in (("integrator", "integrator"), ("method", "method"), ("t_final", "t_final")):
+        value = getattr(args, flag, None)
+        if value is not None:
+            sets.append(f"simulation.{key}={value!r}" if isinstance(value, float) else f'simulation.{key}="{value}"')
+    return load_config(args.preset, args.config, sets)
+
+
+def _cmd_presets(_args) -> int:
+    for name in preset_names():
+        print(f"{name:16s} {preset_description(name)}")
+    return EXIT_OK
+
+
+def _cmd_config(args) -> int:
+    sys.stdout.write(to_toml(_resolve(args)))
+    return EXIT_OK
+
+
+def _cmd_simulate(args) -> int:
+    cfg = _resolve(args)
+    name = args.preset or (Path(args.config).stem if args.config else "case1")
+    out = Path(args.out) if args.out else Path("runs") / name
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot create the folder: {exc.strerror}") from None
+
+    from .io import atomic_write_text, save_json, save_npz
+    from .metrics import compute_metrics
+    from .simulate import simulate
+
+    res = simulate(cfg)
+    metrics = compute_metrics(res, cfg)
+    metrics["preset"] = name
+    arrays = {"t": res.t, "x": res.x}
+    arrays.update({s: res[s] for s in ("q", "qdot", "current", "zeta")})
+    arrays.update({s: res.signals[s] for s in res.signals})
+    for s in res.layout.names[4:]:  # controller states by name
+        arrays[s] = res[s]
+    save_npz(out / "results.npz", **arrays)
+    save_json(out / "metrics.json", metrics)
+    atomic_write_text(out / "config.toml", to_toml(cfg))
+    if not args.no_plot and len(res.t) > 1:
+        from .plots import write_figures
+
+        write_figures(res, out)
+    _print_summary(metrics, out)
+    if not res.success:
+        print(f"cndsc: integration failed: {res.message}", file=sys.stderr)
+        print(f"cndsc: partial results up to t = {res.t[-1]:.6g} s written to {out}/", file=sys.stderr)
+        if cfg.simulation.smoothing == 0:
+            print("cndsc: if the solver stalls at a friction or dead-zone switch, try "
+                  "--set simulation.smoothing=1e-4 (see docs/paper-map.md)", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def _print_summary(m: dict, out: Path) -> None:
+    fmt = lambda v: ", ".join(f"{x:.4g}" for x in v)  # noqa: E731
+    print(f"{'partial' if m['partial'] else 'done'}: t = {m['t_end']:.4g} s, "
+          f"{m['integrator']['name']}, {m['wall_time_s']:.2f} s wall")
+    print(f"  rms error, last period [rad]: {fmt(m['rms_error_last_period'])}")
+    print(f"  max |error| [rad]:            {fmt(m['max_abs_error'])}")
+    print(f"  max |u| [V]:                  {fmt(m['max_abs_voltage'])}")
+    print(f"  max |i| [A]:                  {fmt(m['max_abs_current'])}")
+    print(f"  results in {out}/")
+
+
+COMMANDS = {"simulate": _cmd_simulate, "presets": _cmd_presets, "config": _cmd_config}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except ConfigError as exc:
+        print(f"cndsc: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("cndsc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,47 @@
+"""Scalar metrics of a run, as written to metrics.json (SPEC.md "Results")."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import Config
+from .simulate import SimulationResult
+
+__all__ = ["compute_metrics", "last_period_mask"]
+
+
+def last_period_mask(t: np.ndarray, frequency: float) -> np.ndarray:
+    """Samples in the last reference period (t_end - 1/f, t_end] of the run."""
+    return t > t[-1] - 1.0 / frequency
+
+
+def compute_metrics(res: SimulationResult, cfg: Config) -> dict:
+    """Per-joint metrics (lists of length n), integrator statistics and wall time."""
+    t = res.t
+    e = res["q"] - res["q_ref"]
+    u, i = res["voltage"], res["current"]
+    rms = [
+        float(np.sqrt(np.mean(e[last_period_mask(t, f), j] ** 2)))
+        for j, f in enumerate(cfg.reference.frequency)
+    ]
+    sim = cfg.simulation
+    return {
+        "success": res.success,
+        "partial": not res.success,
+        "message": res.message,
+        "t_final": sim.t_final,
+        "t_end": float(t[-1]),
+        "samples": int(len(t)),
+        "rms_error_last_period": rms,
+        "max_abs_error": np.abs(e).max(axis=0).tolist(),
+        "max_abs_voltage": np.abs(u).max(axis=0).tolist(),
+        "max_abs_current": np.abs(i).max(axis=0).tolist(),
+        "integrator": {
+            "name": res.integrator,
+            "rtol": sim.rtol,
+            "atol": sim.atol,
+            **({"method": sim.method} if res.integrator == "scipy" else {}),
+            "stats": {k: v for k, v in res.stats.items() if v},
+        },
+        "wall_time_s": res.wall_time,
+    }

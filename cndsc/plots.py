@@ -1,0 +1,81 @@
+"""Figures of a run: the paper's Figs. 3-5 (position, velocity, error), voltage, current."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .io import atomic_write_bytes  # noqa: E402
+from .simulate import SimulationResult  # noqa: E402
+
+__all__ = ["FIGURES", "write_figures"]
+
+#: file name -> (title, what it shows)
+FIGURES = {
+    "position_tracking.png": "Fig. 3: joint position q and reference q_d",
+    "velocity_tracking.png": "Fig. 4: joint velocity and reference",
+    "tracking_error.png": "Fig. 5: tracking error q - q_d",
+    "voltage.png": "motor voltage u",
+    "current.png": "motor current i and filtered command x3c",
+}
+
+
+def _figure(res: SimulationResult, title: str, ylabel: str, series, partial: bool):
+    n = res.layout.n
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.3 * n + 0.8), sharex=True, squeeze=False)
+    for j, ax in enumerate(axes[:, 0]):
+        for y, label, style in series:
+            ax.plot(res.t, y[:, j], style, lw=1.2, label=label)
+        ax.set_ylabel(f"link {j + 1}\n{ylabel}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    axes[-1, 0].set_xlabel("time t [s]")
+    fig.suptitle(title + ("  (PARTIAL: integration failed)" if partial else ""), fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
+def _save(fig, path: Path) -> None:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def write_figures(res: SimulationResult, out: Path) -> list[Path]:
+    """Write the five PNGs of FIGURES into ``out``; returns their paths."""
+    partial = not res.success
+    e = res["q"] - res["q_ref"]
+    specs = {
+        "position_tracking.png": ("Position tracking (paper Fig. 3)", "q [rad]",
+                                  [(res["q_ref"], "reference $q_d$", "k--"), (res["q"], "$q$", "C0-")]),
+        "velocity_tracking.png": ("Velocity tracking (paper Fig. 4)", "$\\dot q$ [rad/s]",
+                                  [(res["qdot_ref"], "reference $\\dot q_d$", "k--"), (res["qdot"], "$\\dot q$", "C1-")]),
+        "tracking_error.png": ("Tracking error (paper Fig. 5)", "$q - q_d$ [rad]",
+                               [(e, "$q - q_d$", "C3-")]),
+        "voltage.png": ("Control voltage", "u [V]", [(res["voltage"], "u", "C2-")]),
+        "current.png": ("Motor current", "i [A]",
+                        [(res["x3c"], "command $x_{3c}$", "k--"), (res["current"], "i", "C4-")]),
+    }
+    paths = []
+    for name, (title, ylabel, series) in specs.items():
+        fig = _figure(res, title, ylabel, series, partial)
+        if name == "tracking_error.png":
+            # the start-up transient dwarfs the steady error: zoom to the steady part
+            steady = res.t > min(0.5, res.t[-1] / 2)
+            if steady.any():
+                for j, ax in enumerate(fig.axes):
+                    lim = 1.3 * np.abs(e[steady, j]).max()
+                    if lim > 0:
+                        ax.set_ylim(-lim, lim)
+                fig.axes[0].set_title("y-axis zoomed to t > 0.5 s; the start-up peak is in metrics.json",
+                                      fontsize=8)
+        _save(fig, out / name)
+        paths.append(out / name)
+    return paths

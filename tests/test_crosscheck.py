@@ -1,0 +1,99 @@
+"""CasADi closed loop against the independently written NumPy model."""
+
+import numpy as np
+import pytest
+
+from cndsc.closed_loop import build_closed_loop
+from cndsc.config import load_config
+from cndsc.numpy_model import NumpyClosedLoop
+
+CONFIGS = {
+    "case1": [],
+    "case1-literal": ["controller.electrical_feedforward=false"],
+    "smoothed-no-observer-no-inverse": ["simulation.smoothing=1e-3", "controller.friction_compensation='none'",
+                                        "controller.dead_zone_inverse=false"],
+    "mismatch-disturbance": ["controller.nominal.links.mass=[10.0, 4.0]", "controller.nominal.motor.resistance=1.0",
+                             "controller.nominal.friction.sigma2=[0.3, 0.5]",
+                             "controller.nominal.dead_zone.break_right=[1.5, 2.5]",
+                             "plant.disturbance.amplitude=[2.0, -1.0]", "plant.disturbance.frequency=[0.5, 3.0]",
+                             "controller.beta=[50, 20]", "controller.k=[10, 30, 40]"],
+}
+
+N_STATES = 1000
+
+
+def random_states(layout, rng, count):
+    """States spread over every regime: Stribeck-scale and large velocities, currents on
+    both sides of the dead zone, weights of either sign."""
+    X = np.empty((count, layout.size))
+    for k in range(count):
+        vel_scale = 10.0 ** rng.uniform(-4, 0.5)
+        sig = dict(
+            q=rng.normal(0, 1.0, 2), qdot=rng.normal(0, vel_scale, 2), current=rng.normal(0, 60, 2),
+            zeta=rng.normal(0, 0.6, 2), x2c=rng.normal(0, 1, 2), x3c=rng.normal(0, 60, 2),
+            z1=rng.normal(0, 0.1, 2), z2=rng.normal(0, 1, 2), z3=rng.normal(0, 5, 2),
+            x2hat=rng.normal(0, 1, 2), x3hat=rng.normal(0, 60, 2), mu1=rng.normal(0, 1, 2),
+            mu2=rng.normal(0, 10, 2), zhat=rng.normal(0, 0.6, 2),
+            W1=rng.normal(0, 1, (layout.N, 2)), W2=rng.normal(0, 10, (layout.N, 2)),
+        )
+        X[k] = layout.pack(**sig)
+    return X
+
+
+def rel_err(a, b):
+    """Component-wise relative error, floored at 1e-8 of the vector's largest entry."""
+    floor = max(1e-8 * np.max(np.abs(b)), 1e-300)
+    return np.max(np.abs(a - b) / np.maximum(np.abs(b), floor))
+
+
+def rhs_err(layout, a, b):
+    """rel_err of each named block of the state derivative (a weight derivative is a
+    difference of larger terms, so its entries are compared at the block's scale)."""
+    worst = 0.0
+    for name in layout.names:
+        sl = layout.slice(name)
+        scale = np.max(np.abs(b[sl]))
+        floor = max(scale if name in ("W1", "W2") else 1e-8 * scale, 1e-300)
+        worst = max(worst, np.max(np.abs(a[sl] - b[sl]) / np.maximum(np.abs(b[sl]), floor)))
+    return worst
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_rhs_matches_numpy_model(name):
+    cfg = load_config(sets=CONFIGS[name])
+    cl, nm = build_closed_loop(cfg), NumpyClosedLoop(cfg)
+    rng = np.random.default_rng(sorted(CONFIGS).index(name))
+    X = random_states(cl.layout, rng, N_STATES)
+    T = rng.uniform(0, 10, N_STATES)
+    A = np.asarray(cl.rhs.map(N_STATES)(T[None, :], X.T)).T
+    worst = max(rhs_err(cl.layout, A[k], nm.rhs(T[k], X[k])) for k in range(N_STATES))
+    assert worst <= 1e-12, worst
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_initial_state_and_signals_match(name):
+    cfg = load_config(sets=CONFIGS[name])
+    cl, nm = build_closed_loop(cfg), NumpyClosedLoop(cfg)
+    assert rel_err(cl.initial_state(), nm.initial_state()) <= 1e-14
+    rng = np.random.default_rng(7)
+    X = random_states(cl.layout, rng, 50)
+    names = ("voltage", "torque", "friction", "friction_hat", "qddot", "x2d", "x3d_star", "x3d",
+             "s1", "s2", "s3", "v1", "v2", "v3", "z1nn", "z2nn", "phi", "b2", "f2", "f3_hat", "T_d")
+    for x in X:
+        t = rng.uniform(0, 10)
+        a = cl.signals(t=t, x=x)
+        b = nm.signals(t, x)
+        for s in names:
+            got, want = np.asarray(a[s]).reshape(np.shape(b[s])), np.asarray(b[s])
+            assert rel_err(got, want) <= 1e-11, s
+
+
+def test_crosscheck_detects_a_changed_parameter():
+    """The comparison is sharp: a 1e-9 change in one plant parameter is seen."""
+    cfg = load_config()
+    nudged = load_config(sets=["plant.friction.sigma2=[0.4000000004, 0.4]"])
+    cl, nm = build_closed_loop(cfg), NumpyClosedLoop(nudged)
+    rng = np.random.default_rng(3)
+    X = random_states(cl.layout, rng, 20)
+    worst = max(rel_err(np.asarray(cl.rhs(0.3, x)).ravel(), nm.rhs(0.3, x)) for x in X)
+    assert worst > 1e-11
