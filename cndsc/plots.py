@@ -34,11 +34,29 @@ def _figure(res: SimulationResult, title: str, ylabel: str, series, partial: boo
             ax.plot(res.t, y[:, j], style, lw=1.2, label=label)
         ax.set_ylabel(f"link {j + 1}\n{ylabel}")
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    # one legend, above the plots, so that it never hides a curve
+    axes[0, 0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=len(series), fontsize=8,
+                      frameon=False)
     axes[-1, 0].set_xlabel("time t [s]")
-    fig.suptitle(title + ("  (PARTIAL: integration failed)" if partial else ""), fontsize=11)
+    fig.suptitle(title + ("  (PARTIAL: integration failed)" if partial else ""), fontsize=11, x=0.02,
+                 ha="left")
     fig.tight_layout()
     return fig
+
+
+def _zoom_past_transient(fig, t: np.ndarray, e: np.ndarray) -> None:
+    """The start-up peak can dwarf the steady error: if so, zoom the y-axis to t > 0.5 s."""
+    steady = t > min(0.5, t[-1] / 2)
+    if not steady.any():
+        return
+    zoomed = False
+    for j, ax in enumerate(fig.axes):
+        lim = 1.3 * np.abs(e[steady, j]).max()
+        if 0 < lim < np.abs(e[:, j]).max():
+            ax.set_ylim(-lim, lim)
+            zoomed = True
+    if zoomed:
+        fig.axes[0].set_title("y zoomed to t > 0.5 s (start-up peak: metrics.json)", fontsize=8, loc="left")
 
 
 def _save(fig, path: Path) -> None:
@@ -67,15 +85,7 @@ def write_figures(res: SimulationResult, out: Path) -> list[Path]:
     for name, (title, ylabel, series) in specs.items():
         fig = _figure(res, title, ylabel, series, partial)
         if name == "tracking_error.png":
-            # the start-up transient dwarfs the steady error: zoom to the steady part
-            steady = res.t > min(0.5, res.t[-1] / 2)
-            if steady.any():
-                for j, ax in enumerate(fig.axes):
-                    lim = 1.3 * np.abs(e[steady, j]).max()
-                    if lim > 0:
-                        ax.set_ylim(-lim, lim)
-                fig.axes[0].set_title("y-axis zoomed to t > 0.5 s; the start-up peak is in metrics.json",
-                                      fontsize=8)
+            _zoom_past_transient(fig, res.t, e)
         _save(fig, out / name)
         paths.append(out / name)
     return paths
