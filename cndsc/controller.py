@@ -30,13 +30,40 @@ def rbf_centers(rbf: Rbf) -> np.ndarray:
     return np.linspace(lo, hi, rbf.nodes)
 
 
+#: largest spread A (N-1)^2 of the exponents across the nodes for which the
+#: recurrence below is used (phi then varies by at most e^30 across the nodes)
+RECURRENCE_SPREAD = 30.0
+
+
 def rbf_basis(rbf: Rbf, dim: int) -> ca.Function:
-    """X (dim) -> phi (N): Gaussian basis (14) with centres c_j * 1 and one width."""
+    """X (dim) -> phi (N): Gaussian basis (14) with centres c_j * 1 and one width.
+
+    The centres are c_j = c_0 + j*Delta on the diagonal, so with a = ||X||^2 and
+    b = sum(X) the exponent is E_j = -(a - 2 c_j b + dim c_j^2) / (2 sigma^2)
+    = E_0 + j B - j^2 A, with B = Delta (b - dim c_0) / sigma^2 and
+    A = dim Delta^2 / (2 sigma^2) (a constant). Then
+    phi_{j+1} = phi_j * exp(B) * exp(-(2j + 1) A): two exponentials instead of N,
+    and no N x dim distances. Used when the exponents spread by at most
+    RECURRENCE_SPREAD across the nodes; otherwise phi_j = exp(-||X - c_j 1||^2 / (2 sigma^2))
+    node by node (for a narrow basis, expanding the exponent would cost digits).
+    """
     X = ca.SX.sym("X", dim)
     c = rbf_centers(rbf)
-    # ||X - c_j 1||^2 for every j, as an (N,) column
-    d2 = ca.vertcat(*[ca.sumsqr(X - cj) for cj in c])
-    phi = ca.exp(-d2 / (2 * rbf.width**2))
+    N, s2 = len(c), rbf.width**2
+    delta = c[1] - c[0] if N > 1 else 0.0
+    A = dim * delta**2 / (2 * s2)
+    if N > 1 and A * (N - 1) ** 2 <= RECURRENCE_SPREAD:
+        a, b = ca.sumsqr(X), ca.sum1(X)
+        E0 = -(a - 2 * c[0] * b + dim * c[0] ** 2) / (2 * s2)
+        R = ca.exp(delta * (b - dim * c[0]) / s2)  # exp(B)
+        q = np.exp(-(2 * np.arange(N - 1) + 1) * A)  # constants
+        phi = [ca.exp(E0)]
+        for j in range(N - 1):
+            phi.append(phi[-1] * (R * q[j]))
+        phi = ca.vertcat(*phi)
+    else:
+        # narrow basis: expanding the exponent would lose digits; use distances
+        phi = ca.exp(-ca.vertcat(*[ca.sumsqr(X - cj) for cj in c]) / (2 * s2))
     return ca.Function("rbf", [X], [phi], ["X"], ["phi"])
 
 
