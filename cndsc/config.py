@@ -45,7 +45,7 @@ __all__ = [
     "to_dict",
 ]
 
-INTEGRATORS = ("cvodes", "idas", "scipy")
+INTEGRATORS = ("cvodes", "idas", "scipy", "cvodes-c", "rk4-c", "euler-c")
 SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
@@ -76,6 +76,12 @@ class Simulation:
     atol: float = _f(1e-8, "pos")
     method: str = _f("LSODA", kind="str", choices=SCIPY_METHODS, doc="solve_ivp method")
     max_steps: int = _f(20000, "pos", kind="int", doc="CVODES/IDAS steps per output interval")
+    cvodes_method: str = _f("bdf", kind="str", choices=("bdf", "adams"), doc="CVODES multistep method")
+    nonlinear_iteration: str = _f("newton", kind="str", choices=("newton", "functional"),
+                                  doc="CVODES corrector: Newton (stiff) or fixed point (non-stiff)")
+    linear_solver: str = _f("lapacklu", kind="str", choices=("lapacklu", "qr", "csparse"),
+                            doc="CVODES/IDAS Newton linear solver")
+    step: float = _f(1e-4, "pos", doc="fixed step of rk4-c and euler-c [s]")
     smoothing: float = _f(0.0, "nonneg", doc="width of sgn/|.|/dead-zone smoothing; 0 = exact")
 
 

@@ -22,8 +22,10 @@ from .layout import StateLayout
 
 __all__ = ["SimulationResult", "IntegrationError", "simulate", "INTEGRATOR_TABLE", "output_grid"]
 
-#: simulated seconds per chunk (progress granularity)
-CHUNK_SECONDS = 0.05
+#: simulated seconds per chunk: CVODES/IDAS restart at every chunk, so chunks are
+#: long (a restart costs ~100 steps of order ramp-up); a failed chunk is retried in
+#: pieces of a tenth so that little before the failure is lost.
+CHUNK_SECONDS = 0.5
 
 
 class IntegrationError(RuntimeError):
@@ -79,8 +81,11 @@ def _casadi_stepper(cl: ClosedLoop, cfg: Config, solver: str, dt: float):
     t_off = ca.SX.sym("t_offset")
     x = ca.SX.sym("x", cl.layout.size)
     sim = cfg.simulation
-    opts = dict(abstol=sim.atol, reltol=sim.rtol, max_num_steps=sim.max_steps)
+    opts = dict(abstol=sim.atol, reltol=sim.rtol, max_num_steps=sim.max_steps,
+                linear_solver=sim.linear_solver)
     if solver == "cvodes":
+        opts.update(linear_multistep_method=sim.cvodes_method,
+                    nonlinear_solver_iteration=sim.nonlinear_iteration)
         dae = {"t": tau, "x": x, "p": t_off, "ode": cl.rhs(tau + t_off, x)}
     else:
         a = ca.SX.sym("a", n)
@@ -195,11 +200,13 @@ def simulate(
             k = min(chunk, len(t) - 1 - done)
             try:
                 Xk, st = step(t[done], X[done], k)
+                if not np.all(np.isfinite(Xk)):
+                    raise IntegrationError(f"{sim.integrator}: the state became non-finite")
             except IntegrationError as exc:
+                if chunk > 1:  # retry in smaller pieces to keep what precedes the failure
+                    chunk = max(1, chunk // 10)
+                    continue
                 ok, message = False, f"{exc} (between t = {t[done]:.6g} s and {t[done + k]:.6g} s)"
-                break
-            if not np.all(np.isfinite(Xk)):
-                ok, message = False, f"{sim.integrator}: non-finite state after t = {t[done]:.6g} s"
                 break
             X[done + 1 : done + 1 + k] = Xk
             _add_stats(stats, st)
