@@ -12,7 +12,7 @@ from .closed_loop import ClosedLoop, build_closed_loop
 from .config import Config, ConfigError, load_config, to_toml
 from .layout import StateLayout
 from .numpy_model import NumpyClosedLoop
-from .simulate import SimulationResult, simulate
+from .simulation import SimulationResult, simulate
 
 __all__ = [
     "Config",

@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from .build import BuildError
 from .config import INTEGRATORS, SCIPY_METHODS, ConfigError, load_config, preset_description, preset_names, to_toml
 
 __all__ = ["main"]
@@ -39,8 +40,14 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--integrator", choices=INTEGRATORS, help="default: simulation.integrator")
     sim.add_argument("--method", choices=SCIPY_METHODS, help="solve_ivp method for --integrator scipy")
     sim.add_argument("--t-final", type=float, metavar="T", help="simulated time [s]")
+    sim.add_argument("--step", type=float, metavar="H", help="fixed step of rk4-c/euler-c [s] (default 1e-4)")
     sim.add_argument("--out", metavar="DIR", help="output folder (default runs/<preset>)")
     sim.add_argument("--no-plot", action="store_true", help="skip the figures")
+
+    gen = sub.add_parser("codegen", help="write the generated C sources and header")
+    _add_config_args(gen)
+    gen.add_argument("--step", type=float, metavar="H", help="fixed step of the rollouts [s] (default 1e-4)")
+    gen.add_argument("--out", metavar="DIR", default="cndsc_c", help="output folder (default ./cndsc_c)")
 
     sub.add_parser("presets", help="list the shipped presets")
 
@@ -51,7 +58,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _resolve(args) -> "Config":  # noqa: F821
     sets = list(args.sets)
-    for flag, key in (("integrator", "integrator"), ("method", "method"), ("t_final", "t_final")):
+    for flag, key in (("integrator", "integrator"), ("method", "method"), ("t_final", "t_final"),
+                      ("step", "step")):
         value = getattr(args, flag, None)
         if value is not None:
             sets.append(f"simulation.{key}={value!r}" if isinstance(value, float) else f'simulation.{key}="{value}"')
@@ -80,7 +88,7 @@ def _cmd_simulate(args) -> int:
 
     from .io import atomic_write_text, save_json, save_npz
     from .metrics import compute_metrics
-    from .simulate import simulate
+    from .simulation import simulate
 
     res = simulate(cfg)
     metrics = compute_metrics(res, cfg)
@@ -108,6 +116,28 @@ def _cmd_simulate(args) -> int:
     return EXIT_OK
 
 
+def _cmd_codegen(args) -> int:
+    from .closed_loop import build_closed_loop
+    from .codegen import GenerationContext, model_functions
+
+    cfg = _resolve(args)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    ctx = GenerationContext()
+    cl = build_closed_loop(cfg)
+    for f in model_functions(cl, 1.0 / cfg.simulation.output_rate, cfg.simulation.step).values():
+        ctx.add(f)
+    try:
+        c_file, h_file = ctx.generate(out)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write: {exc.strerror}") from None
+    print(f"wrote {c_file} and {h_file}: {', '.join(f.name() for f in ctx.functions)}")
+    print(f"state layout ({cl.layout.size} values): "
+          + ", ".join(f"{nm}[{cl.layout.slice(nm).start}:{cl.layout.slice(nm).stop}]" for nm in cl.layout.names))
+    return EXIT_OK
+
+
 def _print_summary(m: dict, out: Path) -> None:
     fmt = lambda v: ", ".join(f"{x:.4g}" for x in v)  # noqa: E731
     print(f"{'partial' if m['partial'] else 'done'}: t = {m['t_end']:.4g} s, "
@@ -119,7 +149,8 @@ def _print_summary(m: dict, out: Path) -> None:
     print(f"  results in {out}/")
 
 
-COMMANDS = {"simulate": _cmd_simulate, "presets": _cmd_presets, "config": _cmd_config}
+COMMANDS = {"simulate": _cmd_simulate, "codegen": _cmd_codegen, "presets": _cmd_presets,
+            "config": _cmd_config}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -127,6 +158,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return COMMANDS[args.command](args)
     except ConfigError as exc:
+        print(f"cndsc: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BuildError as exc:  # no compiler, or the compiler refused the code
         print(f"cndsc: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .codegen import steps_per_interval
 from .config import Config
-from .simulate import SimulationResult
+from .simulation import SimulationResult
 
 __all__ = ["compute_metrics", "last_period_mask"]
 
@@ -41,6 +42,10 @@ def compute_metrics(res: SimulationResult, cfg: Config) -> dict:
             "rtol": sim.rtol,
             "atol": sim.atol,
             **({"method": sim.method} if res.integrator == "scipy" else {}),
+            **({"cvodes_method": sim.cvodes_method, "nonlinear_iteration": sim.nonlinear_iteration}
+               if res.integrator in ("cvodes", "cvodes-c") else {}),
+            **({"step": steps_per_interval(1.0 / sim.output_rate, sim.step)[1]}
+               if res.integrator in ("rk4-c", "euler-c") else {}),
             "stats": {k: v for k, v in res.stats.items() if v},
         },
         "wall_time_s": res.wall_time,

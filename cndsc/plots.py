@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .io import atomic_write_bytes  # noqa: E402
-from .simulate import SimulationResult  # noqa: E402
+from .simulation import SimulationResult  # noqa: E402
 
 __all__ = ["FIGURES", "write_figures"]
 

@@ -11,7 +11,7 @@ import pytest
 
 from cndsc.config import load_config
 from cndsc.metrics import compute_metrics
-from cndsc.simulate import simulate
+from cndsc.simulation import simulate
 
 GOLDEN = np.load(Path(__file__).parent / "golden" / "case1_2s.npz")
 #: global error allowed, in units of the local tolerance atol + rtol * peak|x|.

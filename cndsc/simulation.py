@@ -1,0 +1,340 @@
+"""Integrators over the output grid, in chunks, with one result object.
+
+The integrator table ``INTEGRATORS`` maps a name to a chunk-stepper factory. Each
+factory returns ``step(t0, x0, k) -> (X, stats)`` that advances ``k`` output
+intervals from ``t0`` and returns the ``k`` states on the grid (shape (k, size)). The
+driver ``simulate`` calls it chunk by chunk so that a progress bar can move and a
+failure keeps everything computed before it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from .closed_loop import SIGNAL_NAMES, ClosedLoop, build_closed_loop
+from .config import Config
+from .layout import StateLayout
+
+__all__ = ["SimulationResult", "IntegrationError", "Prepared", "prepare", "simulate", "INTEGRATOR_TABLE",
+           "output_grid", "evaluate_signals"]
+
+#: Simulated seconds per chunk, by integrator. CVODES and IDAS restart at every
+#: chunk (order 1, tiny first step) and each chunk length needs its own integrator
+#: object (~20 ms to build), so their chunks are long and all of one length; SciPy
+#: is slow per simulated second, so its chunks are short to keep the bar moving.
+#: A failed chunk is retried in pieces of a tenth so that little before the failure
+#: is lost.
+CHUNK_SECONDS = {"cvodes": 1.0, "idas": 1.0, "cvodes-c": 1.0, "scipy": 0.1, "rk4-c": 1.0, "euler-c": 1.0}
+
+
+class IntegrationError(RuntimeError):
+    """An integrator gave up; the message says why. ``partial`` holds the grid states
+    it did compute before failing (shape (m, size)), if any."""
+
+    def __init__(self, message: str, partial: np.ndarray | None = None):
+        super().__init__(message)
+        self.partial = partial
+
+
+@dataclass
+class SimulationResult:
+    """Trajectory on the output grid.
+
+    t : (nt,) [s]; x : (nt, layout.size) closed-loop state (see StateLayout).
+    ``success`` is False when the integrator failed; ``t``/``x`` then hold the
+    samples computed before the failure and ``message`` says why.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    layout: StateLayout
+    integrator: str
+    success: bool = True
+    message: str = "ok"
+    stats: dict = field(default_factory=dict)
+    wall_time: float = 0.0
+    signals: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """A state (``q``, ``W1``, ``z2``, ...) or a signal (``voltage``, ``s1``, ...)."""
+        if name in self.layout.names:
+            return self.layout.get(self.x, name)
+        if name in self.signals:
+            return self.signals[name]
+        raise KeyError(
+            f"no state or signal named {name!r}; states: {', '.join(self.layout.names)}; "
+            f"signals: {', '.join(self.signals)}"
+        )
+
+
+def output_grid(t_final: float, rate: float) -> np.ndarray:
+    nt = int(round(t_final * rate)) + 1
+    return np.arange(nt) / rate
+
+
+def _add_stats(total: dict, new: dict) -> None:
+    for k, v in new.items():
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            total[k] = total.get(k, 0) + v
+
+
+def _casadi_stepper(cl: ClosedLoop, cfg: Config, solver: str, dt: float, chunk: int,
+                    rhs: ca.Function | None = None):
+    """CVODES or IDAS on the symbolic model, or CVODES on ``rhs`` (a compiled
+    ``casadi.external``); one integrator per chunk length, the usual one built now."""
+    n = cl.layout.n
+    sym = ca.SX if rhs is None else ca.MX  # an external Function takes MX only
+    tau = sym.sym("tau")
+    t_off = sym.sym("t_offset")
+    x = sym.sym("x", cl.layout.size)
+    sim = cfg.simulation
+    opts = dict(abstol=sim.atol, reltol=sim.rtol, max_num_steps=sim.max_steps,
+                linear_solver=sim.linear_solver, disable_internal_warnings=True)
+    if solver == "cvodes":
+        opts.update(linear_multistep_method=sim.cvodes_method,
+                    nonlinear_solver_iteration=sim.nonlinear_iteration)
+        dae = {"t": tau, "x": x, "p": t_off, "ode": (rhs or cl.rhs)(tau + t_off, x)}
+    else:
+        a = ca.SX.sym("a", n)
+        ode, alg = cl.dae(tau + t_off, x, a)
+        dae = {"t": tau, "x": x, "z": a, "p": t_off, "ode": ode, "alg": alg}
+    cache: dict[int, tuple] = {}
+    i_x0, i_p, i_z0 = (ca.integrator_in().index(s) for s in ("x0", "p", "z0"))
+    i_xf = ca.integrator_out().index("xf")
+
+    def integrator(k: int):
+        """The integrator for k samples and a zero-copy buffer bound to its own arrays
+        (DM -> NumPy conversion of a whole chunk costs ~40 ns a value)."""
+        if k not in cache:
+            grid = dt * np.arange(1, k + 1)
+            F = ca.integrator(f"{solver}_{k}", solver, dae, 0.0, grid, opts)
+            buf, evaluate = F.buffer()
+            arrays = {"x0": np.zeros(cl.layout.size), "p": np.zeros(1), "z0": np.zeros(n),
+                      "xf": np.zeros((k, cl.layout.size))}  # xf is nx x k column-major
+            buf.set_arg(i_x0, memoryview(arrays["x0"]))
+            buf.set_arg(i_p, memoryview(arrays["p"]))
+            if solver == "idas":
+                buf.set_arg(i_z0, memoryview(arrays["z0"]))
+            buf.set_res(i_xf, memoryview(arrays["xf"]))
+            cache[k] = (F, buf, evaluate, arrays)
+        return cache[k]
+
+    integrator(chunk)
+    qddot = SIGNAL_NAMES.index("qddot")
+
+    def step(t0: float, x0: np.ndarray, k: int):
+        F, buf, evaluate, arrays = integrator(k)
+        arrays["x0"][:] = x0
+        arrays["p"][0] = t0
+        if solver == "idas":  # a consistent guess of the accelerations
+            arrays["z0"][:] = np.asarray(cl.signals(t0, x0)[qddot]).ravel()
+        try:
+            evaluate()
+        except RuntimeError as exc:
+            raise IntegrationError(_casadi_reason(str(exc), solver, sim.max_steps)) from None
+        if buf.ret():
+            raise IntegrationError(f"{solver} failed with status {buf.ret()}")
+        counters = {k: v for k, v in buf.stats().items() if k.startswith("n") and not k.endswith("B")}
+        return arrays["xf"].copy(), counters
+
+    return step
+
+
+_STIFF = 'stiff? try simulation.nonlinear_iteration = "newton"'
+_SWITCH = "a non-smooth switch? see simulation.smoothing"
+#: SUNDIALS flag -> what it means here
+_REASONS = {
+    "CV_TOO_MUCH_WORK": "more than simulation.max_steps = {max_steps} solver steps in one output interval",
+    "IDA_TOO_MUCH_WORK": "more than simulation.max_steps = {max_steps} solver steps in one output interval",
+    "CV_ERR_FAILURE": f"the error test failed repeatedly at the minimum step ({_SWITCH})",
+    "IDA_ERR_FAIL": f"the error test failed repeatedly at the minimum step ({_SWITCH})",
+    "CV_CONV_FAILURE": f"the corrector failed to converge repeatedly ({_STIFF})",
+    "IDA_CONV_FAIL": "the corrector failed to converge repeatedly",
+    "CV_TOO_MUCH_ACC": "the tolerances are too tight for double precision",
+    "IDA_TOO_MUCH_ACC": "the tolerances are too tight for double precision",
+    "CV_RHSFUNC_FAIL": "the right-hand side could not be evaluated",
+    "IDA_RES_FAIL": "the residual could not be evaluated",
+    "IDA_NO_RECOVERY": "the residual failed and could not recover",
+    "IDA_LINESEARCH_FAIL": "the consistent-initial-condition line search failed",
+}
+
+
+def _casadi_reason(text: str, solver: str, max_steps: int) -> str:
+    """SUNDIALS' flag from CasADi's long error text, and what it means here."""
+    for flag, why in _REASONS.items():
+        if flag in text:
+            return f"{solver} failed with {flag}: {why.format(max_steps=max_steps)}"
+    last = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
+    return f"{solver} failed: {last[-1] if last else text}"
+
+
+def _scipy_stepper(cl: ClosedLoop, cfg: Config, dt: float, chunk: int):
+    """solve_ivp on the independent NumPy model."""
+    from scipy.integrate import solve_ivp
+
+    from .numpy_model import NumpyClosedLoop
+
+    model = NumpyClosedLoop(cfg)
+    sim = cfg.simulation
+
+    def step(t0: float, x0: np.ndarray, k: int):
+        t_eval = t0 + dt * np.arange(1, k + 1)
+        sol = solve_ivp(model.rhs, (t0, t_eval[-1]), x0, method=sim.method, t_eval=t_eval,
+                        rtol=sim.rtol, atol=sim.atol)
+        if sol.status != 0:
+            raise IntegrationError(f"scipy {sim.method} failed at t = {sol.t[-1]:.6g} s: {sol.message}")
+        return sol.y.T, {"nfev": sol.nfev, "njev": sol.njev, "nlu": sol.nlu}
+
+    return step
+
+
+def _fixed_step_stepper(cl: ClosedLoop, cfg: Config, dt: float, chunk: int, method: str):
+    """rk4-c / euler-c: the generated rollout, one ctypes call per chunk."""
+    from .compiled import build_model
+
+    model = build_model(cl, dt, cfg.simulation.step)
+    evals = {"rk4": 4, "euler": 1}[method]
+
+    def step(t0: float, x0: np.ndarray, k: int):
+        X, err = model.rollout(method, t0, x0, k)
+        if err:
+            raise IntegrationError(f"{method}-c (h = {model.h:.3g} s): {err}", partial=X)
+        return X, {"nsteps": k * model.steps, "nfevals": evals * k * model.steps}
+
+    return step
+
+
+def _compiled_cvodes_stepper(cl: ClosedLoop, cfg: Config, dt: float, chunk: int):
+    """CVODES on the compiled RHS and its compiled Jacobian (casadi.external)."""
+    from .compiled import build_model
+
+    model = build_model(cl, dt, cfg.simulation.step)
+    ext = ca.external("cndsc_rhs", str(model.library.path))
+    return _casadi_stepper(cl, cfg, "cvodes", dt, chunk, rhs=ext)
+
+
+#: name -> factory(closed_loop, cfg, output interval, chunk samples) -> step
+INTEGRATOR_TABLE: dict[str, Callable] = {
+    "cvodes": lambda cl, cfg, dt, chunk: _casadi_stepper(cl, cfg, "cvodes", dt, chunk),
+    "idas": lambda cl, cfg, dt, chunk: _casadi_stepper(cl, cfg, "idas", dt, chunk),
+    "scipy": _scipy_stepper,
+    "cvodes-c": _compiled_cvodes_stepper,
+    "rk4-c": lambda cl, cfg, dt, chunk: _fixed_step_stepper(cl, cfg, dt, chunk, "rk4"),
+    "euler-c": lambda cl, cfg, dt, chunk: _fixed_step_stepper(cl, cfg, dt, chunk, "euler"),
+}
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """Everything a run needs that does not depend on the run: the closed loop, the
+    integrator objects (and, for the compiled integrators, the loaded library)."""
+
+    cfg: Config
+    closed_loop: ClosedLoop
+    step: Callable
+    chunk: int
+    setup_s: float
+
+
+def prepare(cfg: Config, closed_loop: ClosedLoop | None = None) -> Prepared:
+    """Build the closed loop (unless given) and the integrator of ``cfg``.
+
+    Raises BuildError for the compiled integrators when no library can be built."""
+    tic = time.perf_counter()
+    sim = cfg.simulation
+    cl = closed_loop if closed_loop is not None else build_closed_loop(cfg)
+    dt = 1.0 / sim.output_rate
+    chunk = max(1, int(round(CHUNK_SECONDS[sim.integrator] / dt)))
+    step = INTEGRATOR_TABLE[sim.integrator](cl, cfg, dt, chunk)
+    return Prepared(cfg, cl, step, chunk, time.perf_counter() - tic)
+
+
+def evaluate_signals(cl: ClosedLoop, t: np.ndarray, x: np.ndarray) -> dict[str, np.ndarray]:
+    """Every named signal along a trajectory: name -> (nt, ...) array."""
+    if len(t) == 0:
+        return {}
+    F = cl.signals.map(len(t))
+    out = F(t[None, :], x.T)
+    sig = {}
+    for name, val in zip(SIGNAL_NAMES, out):
+        a = np.asarray(val)
+        rows = cl.signals.size1_out(SIGNAL_NAMES.index(name))
+        cols = cl.signals.size2_out(SIGNAL_NAMES.index(name))
+        if cols == 1:
+            sig[name] = a.T  # (nt, rows)
+        else:  # matrices come back side by side: (rows, nt*cols)
+            sig[name] = a.reshape(rows, len(t), cols).transpose(1, 0, 2)
+    return sig
+
+
+def simulate(
+    cfg: Config,
+    closed_loop: ClosedLoop | None = None,
+    progress: bool | None = None,
+    signals: bool = True,
+    prepared: Prepared | None = None,
+) -> SimulationResult:
+    """Integrate the closed loop of ``cfg`` over [0, t_final] on the output grid.
+
+    The integrator is ``cfg.simulation.integrator``. Never raises on an integrator
+    failure: the result then has ``success=False`` and the samples before it.
+    ``progress``: None shows a bar on a terminal after about a second; False never.
+    ``signals``: also evaluate every named signal along the result (``res.signals``).
+    ``prepared``: from :func:`prepare`, to reuse integrators across runs.
+    """
+    from tqdm import tqdm
+
+    wall0 = time.perf_counter()
+    sim = cfg.simulation
+    if prepared is None:
+        prepared = prepare(cfg, closed_loop)
+    elif prepared.cfg != cfg:
+        raise ValueError("simulate: `prepared` was made for another configuration")
+    cl, step, chunk = prepared.closed_loop, prepared.step, prepared.chunk
+    t = output_grid(sim.t_final, sim.output_rate)
+    wall_integrate = 0.0
+
+    X = np.empty((len(t), cl.layout.size))
+    X[0] = cl.initial_state()
+    done, stats, ok, message = 0, {}, True, "ok"
+    bar = tqdm(total=float(t[-1]), unit="s", desc=f"simulate ({sim.integrator})", delay=1.0,
+               disable=(None if progress is None else not progress), leave=False,
+               bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+    try:
+        while done < len(t) - 1:
+            k = min(chunk, len(t) - 1 - done)
+            tic = time.perf_counter()
+            try:
+                Xk, st = step(t[done], X[done], k)
+                if not np.all(np.isfinite(Xk)):
+                    raise IntegrationError(f"{sim.integrator}: the state became non-finite")
+            except IntegrationError as exc:
+                if exc.partial is not None and len(exc.partial):  # keep what it computed
+                    m = len(exc.partial)
+                    X[done + 1 : done + 1 + m] = exc.partial
+                    done += m
+                elif chunk > 1:  # retry in smaller pieces to keep what precedes the failure
+                    chunk = max(1, chunk // 10)
+                    continue
+                ok, message = False, f"{exc} (after t = {t[done]:.6g} s)"
+                break
+            X[done + 1 : done + 1 + k] = Xk
+            _add_stats(stats, st)
+            done += k
+            wall_integrate += time.perf_counter() - tic
+            bar.update(float(t[done] - bar.n))
+    finally:
+        bar.close()
+    t, X = t[: done + 1], X[: done + 1]
+    stats["integration_wall_s"] = wall_integrate
+    stats["setup_wall_s"] = prepared.setup_s
+    res = SimulationResult(t, X, cl.layout, sim.integrator, ok, message, stats)
+    if signals:
+        res.signals = evaluate_signals(cl, t, X)
+    res.wall_time = time.perf_counter() - wall0
+    return res
