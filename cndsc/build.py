@@ -131,25 +131,25 @@ def build_library(ctx: GenerationContext, driver: str = "host_driver.c", dims: d
     """
     cc = find_compiler()
     version = _compiler_version(cc)
-    driver_src = (codegen_dir() / driver).read_text()
-    dims_h = "".join(f"#define {k} {v}\n" for k, v in sorted((dims or {}).items()))
-    h = hashlib.sha256()
-    for part in (ctx.serialized(), driver_src.encode(), dims_h.encode(), cc.encode(), version.encode(),
-                 " ".join(flags).encode(), ca.__version__.encode(), ctx.casadi_real.encode()):
-        h.update(hashlib.sha256(part).digest())
-    key = h.hexdigest()[:24]
     root = root or build_root()
-    folder = root / key
-    cached = _valid(folder)
-    if cached is not None:
-        return cached
-
     root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
+    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=root))
     try:
+        # generate first: the hash also covers the C text, so a change in the
+        # generator (not only in the model) gets a new folder too
         c_file, _ = ctx.generate(tmp)
-        (tmp / "cndsc_dims.h").write_text(dims_h)
+        (tmp / "cndsc_dims.h").write_text("".join(f"#define {k} {v}\n" for k, v in sorted((dims or {}).items())))
         shutil.copy(codegen_dir() / driver, tmp / driver)
+        h = hashlib.sha256()
+        for part in (ctx.serialized(), c_file.read_bytes(), (tmp / "cndsc_dims.h").read_bytes(),
+                     (tmp / driver).read_bytes(), cc.encode(), version.encode(), " ".join(flags).encode(),
+                     ca.__version__.encode()):
+            h.update(hashlib.sha256(part).digest())
+        key = h.hexdigest()[:24]
+        folder = root / key
+        cached = _valid(folder)
+        if cached is not None:
+            return cached
         lib_name = f"libcndsc_{key}.so"
         compile_c(cc, [c_file, tmp / driver], tmp / lib_name, flags, [tmp])
         manifest = {

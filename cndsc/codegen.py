@@ -9,6 +9,7 @@ name, so the Jacobian of ``cndsc_rhs`` is ``jac_cndsc_rhs``.)
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -110,4 +111,25 @@ class GenerationContext:
         for f in self.functions:
             cg.add(f)
         cg.generate(str(out) + "/")
-        return out / f"{self.name}.c", out / f"{self.name}.h"
+        c_file = out / f"{self.name}.c"
+        c_file.write_text(mark_parameters_used(c_file.read_text()))
+        return c_file, out / f"{self.name}.h"
+
+
+_DEFINITION = re.compile(r"^(?:static |CASADI_SYMBOL_EXPORT )?[\w \*]+?\b\w+\(([^();]*)\) \{$")
+
+
+def mark_parameters_used(code: str) -> str:
+    """Add ``(void)p;`` for every parameter of every function definition.
+
+    CasADi's generated functions all share one signature and many leave ``iw``,
+    ``w`` or ``mem`` unused, which ``-Wextra -Werror`` rejects; the casts change no
+    behaviour."""
+    out = []
+    for line in code.splitlines():
+        out.append(line)
+        m = _DEFINITION.match(line)
+        if m and m.group(1).strip() not in ("", "void"):
+            names = [re.split(r"[ \*]", p.strip())[-1] for p in m.group(1).split(",")]
+            out.append("  " + " ".join(f"(void){n};" for n in names))
+    return "\n".join(out) + "\n"
