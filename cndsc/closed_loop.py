@@ -66,12 +66,14 @@ def build_closed_loop(cfg: Config) -> ClosedLoop:
     c = ctrl(q=q, qdot=qd, current=i, q_ref=qr, qdot_ref=qdr, xc=xc)
     u = c["voltage"]
     p = plant(t=t, x=xp, u=u)
-    xdot = ca.vertcat(p["xdot"], c["xc_dot"])
+    # plant and nominal model share cos q2, sin q2, ...: merge common subexpressions
+    xdot = ca.cse(ca.vertcat(p["xdot"], c["xc_dot"]))
     rhs = ca.Function("closed_loop", [t, x], [xdot], ["t", "x"], ["xdot"])
 
     # IDAS: qdot' = a, with 0 = M(q) a - tau_net as the algebraic equation.
     ode = ca.vertcat(qd, a, xdot[2 * n :])
     alg = ca.mtimes(p["M"], a) - p["tau_net"]
+    ode, alg = ca.cse([ode, alg])
     dae = ca.Function("closed_loop_dae", [t, x, a], [ode, alg], ["t", "x", "a"], ["ode", "alg"])
 
     nk = cfg.plant.motor.gear_ratio * cfg.plant.motor.torque_constant

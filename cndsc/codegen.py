@@ -46,7 +46,7 @@ def fixed_step(rhs: ca.Function, method: str) -> ca.Function:
         xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     else:
         raise ValueError(f"unknown fixed-step method {method!r}; expected one of {FIXED_STEP_METHODS}")
-    return ca.Function(f"{PREFIX}{method}_step", [t, x, h], [xn], ["t", "x", "h"], ["x_next"])
+    return ca.Function(f"{PREFIX}{method}_step", [t, x, h], [ca.cse(xn)], ["t", "x", "h"], ["x_next"])
 
 
 def steps_per_interval(interval: float, step: float) -> tuple[int, float]:

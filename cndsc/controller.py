@@ -13,7 +13,7 @@ import numpy as np
 
 from .config import Config, DeadZone, Rbf
 from .layout import CONTROLLER_STATES, StateLayout
-from .plant import lugre, rigid_body
+from .plant import inverse, lugre, rigid_body
 
 __all__ = ["rbf_basis", "dead_zone_inverse", "build_controller", "build_controller_init", "SIGNALS"]
 
@@ -54,8 +54,8 @@ def rbf_basis(rbf: Rbf, dim: int) -> ca.Function:
     A = dim * delta**2 / (2 * s2)
     if N > 1 and A * (N - 1) ** 2 <= RECURRENCE_SPREAD:
         a, b = ca.sumsqr(X), ca.sum1(X)
-        E0 = -(a - 2 * c[0] * b + dim * c[0] ** 2) / (2 * s2)
-        R = ca.exp(delta * (b - dim * c[0]) / s2)  # exp(B)
+        E0 = -(a - 2 * c[0] * b + dim * c[0] ** 2) * (1 / (2 * s2))
+        R = ca.exp(delta * (b - dim * c[0]) * (1 / s2))  # exp(B)
         q = np.exp(-(2 * np.arange(N - 1) + 1) * A)  # constants
         phi = [ca.exp(E0)]
         for j in range(N - 1):
@@ -63,7 +63,7 @@ def rbf_basis(rbf: Rbf, dim: int) -> ca.Function:
         phi = ca.vertcat(*phi)
     else:
         # narrow basis: expanding the exponent would lose digits; use distances
-        phi = ca.exp(-ca.vertcat(*[ca.sumsqr(X - cj) for cj in c]) / (2 * s2))
+        phi = ca.exp(ca.vertcat(*[ca.sumsqr(X - cj) for cj in c]) * (-1 / (2 * s2)))
     return ca.Function("rbf", [X], [phi], ["X"], ["phi"])
 
 
@@ -75,12 +75,12 @@ def dead_zone_inverse(dz: DeadZone, eps: float = 0.0) -> ca.Function:
     n = len(dz.slope_right)
     tau = ca.SX.sym("tau", n)
     mr, ml, br, bl = (np.asarray(a) for a in (dz.slope_right, dz.slope_left, dz.break_right, dz.break_left))
-    right = (tau + mr * br) / mr
-    left = (tau + ml * bl) / ml
+    right = tau * (1 / mr) + br  # = (tau + m_r b_r) / m_r
+    left = tau * (1 / ml) + bl
     if eps == 0:
         v = ca.if_else(tau >= 0, right, left)
     else:
-        delta = 0.5 * (1 + ca.tanh(tau / eps))
+        delta = 0.5 * (1 + ca.tanh(tau * (1 / eps)))
         v = delta * right + (1 - delta) * left
     return ca.Function("dead_zone_inverse", [tau], [v], ["tau"], ["v"])
 
@@ -121,7 +121,7 @@ def build_controller(cfg: Config) -> ca.Function:
     # Step 1, (15)-(21)
     s1 = q - qr
     x2d = qdr - k1 * s1  # (17)
-    x2c_dot = (x2d - x2c) / tau2  # (18)
+    x2c_dot = (x2d - x2c) * (1 / tau2)  # (18)
     z1_dot = -k1 * z1 + z2 + (x2c - x2d)  # (20)
     v1 = s1 - z1  # (21)
 
@@ -129,19 +129,19 @@ def build_controller(cfg: Config) -> ca.Function:
     s2 = qd - x2c
     phi = rbf_basis(c.rbf, 5 * n)(ca.vertcat(q, qd, i, qr, qdr))  # (14), X1 = X2
     Mn, Cn, Gn = rigid_body(nom.links, "rigid_body_nominal")(q, qd)
-    gn = ca.inv(Mn)
+    gn = inverse(Mn)
     b2 = nk * gn
     f2 = ca.mtimes(gn, ca.mtimes(Cn, qd) + Gn)
     zh_dot, Tf_obs = lugre(nom.friction, eps, "lugre_observer")(qd, zh)
     Tf_hat = Tf_obs if c.friction_compensation == "observer" else ca.SX.zeros(n)
     W1phi = ca.mtimes(W1.T, phi)
     # (25); b2^-1 = M_n / (n k_t)
-    x3d_star = ca.mtimes(Mn, -W1phi - mu1 + ca.mtimes(gn, Tf_hat) + f2 + x2c_dot - s1 - k2 * s2) / nk
+    x3d_star = ca.mtimes(Mn, -W1phi - mu1 + ca.mtimes(gn, Tf_hat) + f2 + x2c_dot - s1 - k2 * s2) * (1 / nk)
     if c.dead_zone_inverse:  # (3)-(4) on tau* = n k_t x3d*
-        x3d = dead_zone_inverse(nom.dead_zone, eps)(nk * x3d_star) / nk
+        x3d = dead_zone_inverse(nom.dead_zone, eps)(nk * x3d_star) * (1 / nk)
     else:
         x3d = x3d_star
-    x3c_dot = (x3d - x3c) / tau3  # (26)
+    x3c_dot = (x3d - x3c) * (1 / tau3)  # (26)
     z2_dot = ca.mtimes(b2, z3 + x3c - x3d) - z1 - k2 * z2  # (28)
     v2 = s2 - z2  # (29)
     z1nn = qd - x2h  # (31)
@@ -152,13 +152,13 @@ def build_controller(cfg: Config) -> ca.Function:
 
     # Step 3, (36)-(47)
     s3 = i - x3c
-    f3_hat = -(Rn * i + kbn * qd) / Ln if c.electrical_feedforward else ca.SX.zeros(n)
+    f3_hat = -(Rn * i + kbn * qd) * (1 / Ln) if c.electrical_feedforward else ca.SX.zeros(n)
     W2phi = ca.mtimes(W2.T, phi)
     u = Ln * (-f3_hat - W2phi - mu2 - k3 * s3 - ca.mtimes(b2.T, s2) + x3c_dot)  # (38)
     z3_dot = -k3 * z3 - ca.mtimes(b2.T, z2)  # (40)
     v3 = s3 - z3  # (41)
     z2nn = i - x3h  # (43)
-    x3h_dot = f3_hat + W2phi + mu2 + u / Ln + b2g * z2nn  # (44)
+    x3h_dot = f3_hat + W2phi + mu2 + u * (1 / Ln) + b2g * z2nn  # (44)
     e3 = v3 + gz2 * z2nn
     W2_dot = g2 * (ca.mtimes(phi, e3.T) - d2 * W2)  # (46)
     mu2_dot = c.nu_mu * e3  # (47)

@@ -15,6 +15,7 @@ from .config import DeadZone, Disturbance, Friction, Links, Motor, Plant
 __all__ = [
     "smooth_abs",
     "smooth_relu",
+    "inverse",
     "rigid_body",
     "lugre",
     "dead_zone",
@@ -29,14 +30,23 @@ __all__ = [
 
 def smooth_abs(x, eps: float):
     """|x|, or x*tanh(x/eps) when eps > 0."""
-    return ca.fabs(x) if eps == 0 else x * ca.tanh(x / eps)
+    return ca.fabs(x) if eps == 0 else x * ca.tanh(x * (1 / eps))
 
 
 def smooth_relu(y, eps: float):
     """max(y, 0), or the softplus eps*log(1 + exp(y/eps)) written overflow-free."""
     if eps == 0:
         return ca.fmax(y, 0)
-    return ca.fmax(y, 0) + eps * ca.log1p(ca.exp(-ca.fabs(y) / eps))
+    return ca.fmax(y, 0) + eps * ca.log1p(ca.exp(-ca.fabs(y) * (1 / eps)))
+
+
+def inverse(M):
+    """M^-1; for 2 x 2 the closed form with one division (generated C keeps every
+    division: a constant divisor is written as a product with its reciprocal)."""
+    if M.shape != (2, 2):
+        return ca.inv(M)
+    idet = 1 / (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
+    return ca.blockcat([[M[1, 1] * idet, -M[0, 1] * idet], [-M[1, 0] * idet, M[0, 0] * idet]])
 
 
 # --- builders ------------------------------------------------------------------------
@@ -70,8 +80,8 @@ def lugre(fr: Friction, eps: float = 0.0, name: str = "lugre") -> ca.Function:
     zeta = ca.SX.sym("zeta", n)
     Fc, Fs, vs = (np.asarray(a) for a in (fr.coulomb, fr.static, fr.stribeck_velocity))
     s0, s1, s2 = (np.asarray(a) for a in (fr.sigma0, fr.sigma1, fr.sigma2))
-    h = (Fc + (Fs - Fc) * ca.exp(-((qd / vs) ** 2))) / s0  # (11)
-    zdot = qd - smooth_abs(qd, eps) * zeta / h  # (9)
+    inv_h = s0 / (Fc + (Fs - Fc) * ca.exp(-((qd * (1 / vs)) ** 2)))  # 1 / h, (11)
+    zdot = qd - smooth_abs(qd, eps) * zeta * inv_h  # (9)
     Tf = s0 * zeta + s1 * zdot + s2 * qd  # (8)
     return ca.Function(name, [qd, zeta], [zdot, Tf], ["qdot", "zeta"], ["zeta_dot", "T_f"])
 
@@ -93,7 +103,7 @@ def motor(mo: Motor, n: int, name: str = "motor") -> ca.Function:
     i = ca.SX.sym("current", n)
     qd = ca.SX.sym("qdot", n)
     u = ca.SX.sym("u", n)
-    di = (u - mo.resistance * i - mo.back_emf_constant * qd) / mo.inductance
+    di = (u - mo.resistance * i - mo.back_emf_constant * qd) * (1 / mo.inductance)
     return ca.Function(name, [i, qd, u], [di], ["current", "qdot", "u"], ["current_dot"])
 
 
@@ -120,7 +130,7 @@ def build_plant(p: Plant, eps: float = 0.0) -> ca.Function:
     v = p.motor.gear_ratio * p.motor.torque_constant * i  # v = n k_t i
     torque = dead_zone(p.dead_zone, eps)(v)
     tau_net = torque - ca.mtimes(C, qd) - Tf - G - disturbance(p.disturbance)(t)
-    qdd = ca.solve(M, tau_net)
+    qdd = ca.mtimes(inverse(M), tau_net)
     di = motor(p.motor, n)(i, qd, u)
     xdot = ca.vertcat(qd, qdd, di, zdot)
     return ca.Function(
