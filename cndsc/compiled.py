@@ -105,6 +105,7 @@ class CFunction:
             raise CompiledError(f"{self.name} returned status {status}")
         return [o.copy() for o in self._out]
 
+
 @dataclass
 class CompiledModel:
     """The host library of one closed loop: ``rhs`` per call, ``rhs_loop`` and
