@@ -17,6 +17,7 @@ import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 
@@ -32,6 +33,7 @@ __all__ = [
     "build_root",
     "find_compiler",
     "build_library",
+    "cached_build",
     "codegen_dir",
 ]
 
@@ -123,11 +125,14 @@ def _valid(folder: Path) -> BuiltLibrary | None:
     return None
 
 
-def build_library(ctx: GenerationContext, driver: str = "host_driver.c", dims: dict[str, int] | None = None,
-                  flags: tuple[str, ...] = HOST_FLAGS, root: Path | None = None) -> BuiltLibrary:
-    """Generate, compile and cache ``ctx`` with the hand-written ``codegen/<driver>``.
+def cached_build(write_sources: Callable[[Path], list[Path]], identity: bytes, info: dict,
+                 flags: tuple[str, ...] = HOST_FLAGS, root: Path | None = None) -> BuiltLibrary:
+    """Write sources with ``write_sources(folder) -> [C files]``, then compile them
+    into a cached shared library.
 
-    ``dims`` become ``#define``s in a generated ``cndsc_dims.h`` for the driver.
+    The hash covers ``identity`` (e.g. the serialised Functions), every file written,
+    the compiler (path and version), the flags and the CasADi version; ``info`` goes
+    into the manifest.
     """
     cc = find_compiler()
     version = _compiler_version(cc)
@@ -135,15 +140,13 @@ def build_library(ctx: GenerationContext, driver: str = "host_driver.c", dims: d
     root.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=root))
     try:
-        # generate first: the hash also covers the C text, so a change in the
-        # generator (not only in the model) gets a new folder too
-        c_file, _ = ctx.generate(tmp)
-        (tmp / "cndsc_dims.h").write_text("".join(f"#define {k} {v}\n" for k, v in sorted((dims or {}).items())))
-        shutil.copy(codegen_dir() / driver, tmp / driver)
+        # write first: the hash covers the C text too, so a change in the
+        # generator (not only in the model) gets a new folder
+        sources = write_sources(tmp)
         h = hashlib.sha256()
-        for part in (ctx.serialized(), c_file.read_bytes(), (tmp / "cndsc_dims.h").read_bytes(),
-                     (tmp / driver).read_bytes(), cc.encode(), version.encode(), " ".join(flags).encode(),
-                     ca.__version__.encode()):
+        files = sorted(p for p in tmp.iterdir() if p.is_file())
+        for part in (identity, *(f.name.encode() + f.read_bytes() for f in files), cc.encode(),
+                     version.encode(), " ".join(flags).encode(), ca.__version__.encode()):
             h.update(hashlib.sha256(part).digest())
         key = h.hexdigest()[:24]
         folder = root / key
@@ -151,19 +154,17 @@ def build_library(ctx: GenerationContext, driver: str = "host_driver.c", dims: d
         if cached is not None:
             return cached
         lib_name = f"libcndsc_{key}.so"
-        compile_c(cc, [c_file, tmp / driver], tmp / lib_name, flags, [tmp])
+        compile_c(cc, sources, tmp / lib_name, flags, [tmp])
         manifest = {
             "hash": key,
             "library": lib_name,
             "library_sha256": _sha256(tmp / lib_name),
-            "functions": [f.name() for f in ctx.functions],
+            **info,
+            "sources": [p.name for p in sources],
             "compiler": cc,
             "compiler_version": version.splitlines()[0] if version else "",
             "flags": list(flags),
             "casadi_version": ca.__version__,
-            "casadi_real": ctx.casadi_real,
-            "driver": driver,
-            "dims": dims or {},
         }
         atomic_write_text(tmp / "manifest.json", json.dumps(manifest, indent=2) + "\n")
         if folder.exists():  # stale or corrupted: replace it
@@ -179,3 +180,21 @@ def build_library(ctx: GenerationContext, driver: str = "host_driver.c", dims: d
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return BuiltLibrary(folder / lib_name, folder, manifest, cached=False)
+
+
+def build_library(ctx: GenerationContext, driver: str = "host_driver.c", dims: dict[str, int] | None = None,
+                  flags: tuple[str, ...] = HOST_FLAGS, root: Path | None = None) -> BuiltLibrary:
+    """Generate, compile and cache ``ctx`` with the hand-written ``codegen/<driver>``.
+
+    ``dims`` become ``#define``s in a generated ``cndsc_dims.h`` for the driver.
+    """
+
+    def write(folder: Path) -> list[Path]:
+        c_file, _ = ctx.generate(folder)
+        (folder / "cndsc_dims.h").write_text("".join(f"#define {k} {v}\n" for k, v in sorted((dims or {}).items())))
+        shutil.copy(codegen_dir() / driver, folder / driver)
+        return [c_file, folder / driver]
+
+    info = {"functions": [f.name() for f in ctx.functions], "casadi_real": ctx.casadi_real, "driver": driver,
+            "dims": dims or {}}
+    return cached_build(write, ctx.serialized(), info, flags, root)

@@ -41,12 +41,22 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--method", choices=SCIPY_METHODS, help="solve_ivp method for --integrator scipy")
     sim.add_argument("--t-final", type=float, metavar="T", help="simulated time [s]")
     sim.add_argument("--step", type=float, metavar="H", help="fixed step of rk4-c/euler-c [s] (default 1e-4)")
+    sim.add_argument("--controller", choices=("continuous", "sampled"),
+                     help="sampled: the generated discrete step at --sample-rate, plant by CVODES, ZOH on u")
+    sim.add_argument("--sample-rate", type=float, metavar="HZ", help="sampled controller rate (default 10000)")
+    sim.add_argument("--precision", choices=("float32", "float64"), help="sampled controller arithmetic")
     sim.add_argument("--out", metavar="DIR", help="output folder (default runs/<preset>)")
     sim.add_argument("--no-plot", action="store_true", help="skip the figures")
 
     gen = sub.add_parser("codegen", help="write the generated C sources and header")
     _add_config_args(gen)
     gen.add_argument("--step", type=float, metavar="H", help="fixed step of the rollouts [s] (default 1e-4)")
+    gen.add_argument("--target", choices=("host", "mcu"), default="host",
+                     help="host: closed-loop model for simulation; mcu: the controller step for a drive")
+    gen.add_argument("--precision", choices=("float32", "float64"), help="mcu: arithmetic (default float32)")
+    gen.add_argument("--sample-rate", type=float, metavar="HZ", help="mcu: controller rate (default 10000)")
+    gen.add_argument("--replay-seconds", type=float, default=1.0, metavar="S",
+                     help="mcu: length of the replay.bin recorded for the QEMU harness (0: none)")
     gen.add_argument("--out", metavar="DIR", default="cndsc_c", help="output folder (default ./cndsc_c)")
 
     sub.add_parser("presets", help="list the shipped presets")
@@ -58,11 +68,13 @@ def _parser() -> argparse.ArgumentParser:
 
 def _resolve(args) -> "Config":  # noqa: F821
     sets = list(args.sets)
-    for flag, key in (("integrator", "integrator"), ("method", "method"), ("t_final", "t_final"),
-                      ("step", "step")):
+    for flag, key in (("integrator", "simulation.integrator"), ("method", "simulation.method"),
+                      ("t_final", "simulation.t_final"), ("step", "simulation.step"),
+                      ("controller", "simulation.controller"), ("sample_rate", "sampled.sample_rate"),
+                      ("precision", "sampled.precision")):
         value = getattr(args, flag, None)
         if value is not None:
-            sets.append(f"simulation.{key}={value!r}" if isinstance(value, float) else f'simulation.{key}="{value}"')
+            sets.append(f"{key}={value!r}" if isinstance(value, float) else f'{key}="{value}"')
     return load_config(args.preset, args.config, sets)
 
 
@@ -88,9 +100,16 @@ def _cmd_simulate(args) -> int:
 
     from .io import atomic_write_text, save_json, save_npz
     from .metrics import compute_metrics
-    from .simulation import simulate
 
-    res = simulate(cfg)
+    if cfg.simulation.controller == "sampled":
+        from .sampled import samples_per_output, simulate_sampled
+
+        samples_per_output(cfg)  # refuse a rate that does not divide before any work
+        res = simulate_sampled(cfg)
+    else:
+        from .simulation import simulate
+
+        res = simulate(cfg)
     metrics = compute_metrics(res, cfg)
     metrics["preset"] = name
     arrays = {"t": res.t, "x": res.x}
@@ -117,24 +136,56 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_codegen(args) -> int:
-    from .closed_loop import build_closed_loop
-    from .codegen import GenerationContext, model_functions
-
     cfg = _resolve(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        return _codegen_mcu(cfg, args, out) if args.target == "mcu" else _codegen_host(cfg, out)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write: {exc.strerror}") from None
+
+
+def _codegen_host(cfg, out: Path) -> int:
+    from .closed_loop import build_closed_loop
+    from .codegen import GenerationContext, model_functions
+
     ctx = GenerationContext()
     cl = build_closed_loop(cfg)
     for f in model_functions(cl, 1.0 / cfg.simulation.output_rate, cfg.simulation.step).values():
         ctx.add(f)
-    try:
-        c_file, h_file = ctx.generate(out)
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write: {exc.strerror}") from None
+    c_file, h_file = ctx.generate(out)
     print(f"wrote {c_file} and {h_file}: {', '.join(f.name() for f in ctx.functions)}")
     print(f"state layout ({cl.layout.size} values): "
           + ", ".join(f"{nm}[{cl.layout.slice(nm).start}:{cl.layout.slice(nm).stop}]" for nm in cl.layout.names))
+    return EXIT_OK
+
+
+def _codegen_mcu(cfg, args, out: Path) -> int:
+    from .config import load_config
+    from .mcu import write_controller
+
+    precision, rate = cfg.sampled.precision, cfg.sampled.sample_rate
+    if args.replay_seconds < 0:
+        raise ConfigError(f"--replay-seconds: must be >= 0, got {args.replay_seconds}")
+    paths = write_controller(cfg, out, precision, rate, "mcu")
+    print(f"wrote {', '.join(str(p) for p in paths)} ({precision}, {rate:g} Hz)")
+    if args.replay_seconds > 0:
+        from .sampled import simulate_sampled, write_replay
+
+        # the reference the MCU is compared with: the host float64 step, same inputs
+        rec: dict = {}
+        ref_cfg = load_config(args.preset, args.config, [
+            *args.sets, "simulation.controller='sampled'", "sampled.precision='float64'",
+            f"sampled.sample_rate={rate!r}", f"simulation.t_final={args.replay_seconds!r}",
+            f"simulation.output_rate={rate!r}"])
+        res = simulate_sampled(ref_cfg, record=rec)
+        if not res.success:
+            print(f"cndsc: replay run failed: {res.message}", file=sys.stderr)
+            return EXIT_FAILED
+        write_replay(out / "replay.bin", rec, precision)
+        print(f"wrote {out / 'replay.bin'}: {len(rec['u'])} samples of case inputs and host float64 outputs")
     return EXIT_OK
 
 

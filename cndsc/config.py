@@ -34,6 +34,7 @@ __all__ = [
     "Nominal",
     "Rbf",
     "Controller",
+    "Sampled",
     "INTEGRATORS",
     "SCIPY_METHODS",
     "preset_names",
@@ -82,6 +83,8 @@ class Simulation:
     linear_solver: str = _f("lapacklu", kind="str", choices=("lapacklu", "qr", "csparse"),
                             doc="CVODES/IDAS Newton linear solver")
     step: float = _f(1e-4, "pos", doc="fixed step of rk4-c and euler-c [s]")
+    controller: str = _f("continuous", kind="str", choices=("continuous", "sampled"),
+                         doc="continuous closed loop, or the generated discrete step at [sampled]")
     smoothing: float = _f(0.0, "nonneg", doc="width of sgn/|.|/dead-zone smoothing; 0 = exact")
 
 
@@ -105,6 +108,7 @@ class Motor:
     resistance: float = _f(0.83, "pos", doc="[ohm]")
     torque_constant: float = _f(0.018, "pos", doc="[N m/A]")
     back_emf_constant: float = _f(0.018, "nonneg", doc="[V s/rad]")
+    voltage_limit: float = _f(0.0, "nonneg", doc="drive saturation |u| <= limit [V]; 0 = none")
 
 
 @dataclass(frozen=True)
@@ -174,12 +178,26 @@ class Controller:
 
 
 @dataclass(frozen=True)
+class Sampled:
+    """The sampled-data controller (simulation.controller = "sampled")."""
+
+    sample_rate: float = _f(10000.0, "pos", doc="controller rate [Hz]")
+    precision: str = _f("float32", kind="str", choices=("float32", "float64"))
+    discretization: str = _f("euler", kind="str", choices=("euler", "heun"),
+                             doc="controller state update over one sample")
+    current_noise: float = _f(0.0, "nonneg", doc="current-sensor noise, standard deviation [A]")
+    encoder_counts: int = _f(0, "nonneg", kind="int", doc="joint encoder counts per revolution; 0 = exact")
+    seed: int = _f(0, "nonneg", kind="int", doc="noise seed")
+
+
+@dataclass(frozen=True)
 class Config:
     description: str = _f("", kind="str")
     simulation: Simulation = field(default_factory=Simulation)
     reference: Reference = field(default_factory=Reference)
     plant: Plant = field(default_factory=Plant)
     controller: Controller = field(default_factory=Controller)
+    sampled: Sampled = field(default_factory=Sampled)
 
     @property
     def n(self) -> int:
@@ -266,6 +284,7 @@ _TABLES = {
     (Config, "reference"): Reference,
     (Config, "plant"): Plant,
     (Config, "controller"): Controller,
+    (Config, "sampled"): Sampled,
     (Plant, "links"): Links,
     (Plant, "motor"): Motor,
     (Plant, "friction"): Friction,

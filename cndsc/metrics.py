@@ -49,4 +49,10 @@ def compute_metrics(res: SimulationResult, cfg: Config) -> dict:
             "stats": {k: v for k, v in res.stats.items() if v},
         },
         "wall_time_s": res.wall_time,
+        **({"sampled": {"sample_rate": cfg.sampled.sample_rate, "precision": cfg.sampled.precision,
+                        "discretization": cfg.sampled.discretization,
+                        "current_noise": cfg.sampled.current_noise,
+                        "encoder_counts": cfg.sampled.encoder_counts,
+                        "voltage_limit": cfg.plant.motor.voltage_limit}}
+           if res.integrator == "sampled" else {}),
     }

@@ -125,6 +125,11 @@ class _MotorParams:
         self.R = float(m.resistance)
         self.kt = float(m.torque_constant)
         self.kb = float(m.back_emf_constant)
+        self.umax = float(m.voltage_limit)
+
+    def applied(self, u: np.ndarray) -> np.ndarray:
+        """The voltage the drive delivers: u clipped to +-voltage_limit (0 = no limit)."""
+        return np.clip(u, -self.umax, self.umax) if self.umax > 0 else u
 
     def f3(self, i: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """Electrical drift f3 = -(R i + k_b qdot)/L (so di/dt = f3 + u/L)."""
@@ -302,7 +307,7 @@ class NumpyClosedLoop:
         M, C, G = _rigid_body(self.p_links, q, qdot)
         qddot = np.linalg.solve(M, torque - C @ qdot - Tf - G - T_L)
         f3 = pm.f3(i, qdot)
-        i_dot = f3 + u / pm.L
+        i_dot = f3 + pm.applied(u) / pm.L
 
         deriv = dict(
             q=qdot,

@@ -99,11 +99,13 @@ def dead_zone(dz: DeadZone, eps: float = 0.0, name: str = "dead_zone") -> ca.Fun
 
 
 def motor(mo: Motor, n: int, name: str = "motor") -> ca.Function:
-    """(current, qdot, u) -> di/dt from L di/dt + R i + k_b qdot = u, eq. (1)."""
+    """(current, qdot, u) -> di/dt from L di/dt + R i + k_b qdot = u, eq. (1); u is
+    clipped to +-voltage_limit when that is set."""
     i = ca.SX.sym("current", n)
     qd = ca.SX.sym("qdot", n)
     u = ca.SX.sym("u", n)
-    di = (u - mo.resistance * i - mo.back_emf_constant * qd) * (1 / mo.inductance)
+    ua = ca.fmin(ca.fmax(u, -mo.voltage_limit), mo.voltage_limit) if mo.voltage_limit > 0 else u
+    di = (ua - mo.resistance * i - mo.back_emf_constant * qd) * (1 / mo.inductance)
     return ca.Function(name, [i, qd, u], [di], ["current", "qdot", "u"], ["current_dot"])
 
 

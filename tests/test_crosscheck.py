@@ -20,6 +20,7 @@ CONFIGS = {
                              "controller.beta=[50, 20]", "controller.k=[10, 30, 40]"],
     # exponent spread too wide for the RBF recurrence: the per-node branch of rbf_basis
     "narrow-rbf": ["controller.rbf.nodes=9", "controller.rbf.width=2.0"],
+    "voltage-limit": ["plant.motor.voltage_limit=30.0"],
     "wide-rbf": ["controller.rbf.nodes=100", "controller.rbf.center_range=[-30.0, 30.0]"],
 }
 

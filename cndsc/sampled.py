@@ -1,0 +1,228 @@
+"""Sampled-data simulation: the generated controller step, built for the host and
+loaded through ctypes, drives the plant integrated by CVODES between samples with a
+zero-order hold on u. Optional sensor effects: current noise, encoder quantisation;
+the drive's voltage limit is ``plant.motor.voltage_limit``.
+"""
+
+from __future__ import annotations
+
+import ctypes as C
+import struct
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .build import BuiltLibrary, cached_build
+from .closed_loop import build_closed_loop
+from .config import Config, ConfigError
+from .io import atomic_write_bytes
+from .mcu import controller_sources
+from .plant import build_plant
+from .reference import build_reference
+from .simulation import SimulationResult, evaluate_signals, output_grid
+
+__all__ = ["HostController", "build_host_controller", "simulate_sampled", "samples_per_output",
+           "write_replay", "REPLAY_MAGIC"]
+
+HOST_CTRL_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99")
+REPLAY_MAGIC = b"CNDSCRP1"
+STATUS = {1: "non-finite input", 2: "non-finite update", 3: "evaluation failed", 4: "bad argument"}
+
+
+class HostController:
+    """ctypes view of a host build of ``cndsc_ctrl.c``.
+
+    ``step`` returns (u, status); the state buffer is private, ``xc`` reads it."""
+
+    def __init__(self, lib: BuiltLibrary, n: int, nx: int, precision: str):
+        self.library, self.n, self.nx, self.precision = lib, n, nx, precision
+        self.real = C.c_float if precision == "float32" else C.c_double
+        self.dtype = np.float32 if precision == "float32" else np.float64
+        so = C.CDLL(str(lib.path))
+        size = so.cndsc_ctrl_state_size
+        size.argtypes, size.restype = [], C.c_ulong
+        self._state = (C.c_char * size())()
+        if size() < C.sizeof(self.real) * (nx + n):
+            raise RuntimeError(f"{lib.path}: state struct of {size()} bytes cannot hold {nx + n} values")
+        rp = C.POINTER(self.real)
+        self._init = so.cndsc_ctrl_init
+        self._init.argtypes = [C.c_void_p] + [rp] * 5
+        self._init.restype = C.c_int
+        self._step = so.cndsc_ctrl_step
+        self._step.argtypes = [C.c_void_p] + [rp] * 6
+        self._step.restype = C.c_int
+        self._in = np.zeros((5, n), dtype=self.dtype)
+        self._u = np.zeros(n, dtype=self.dtype)
+        self._ptrs = [self._in[k].ctypes.data_as(rp) for k in range(5)]
+        self._uptr = self._u.ctypes.data_as(rp)
+        self._xc = np.frombuffer(self._state, dtype=self.dtype, count=nx)  # xc is the first member
+
+    def _load(self, q, qdot, current, q_ref, qdot_ref):
+        for k, v in enumerate((q, qdot, current, q_ref, qdot_ref)):
+            self._in[k] = v
+
+    def init(self, q, qdot, current, q_ref, qdot_ref) -> int:
+        self._load(q, qdot, current, q_ref, qdot_ref)
+        return self._init(self._state, *self._ptrs)
+
+    def step(self, q, qdot, current, q_ref, qdot_ref) -> tuple[np.ndarray, int]:
+        self._load(q, qdot, current, q_ref, qdot_ref)
+        status = self._step(self._state, *self._ptrs, self._uptr)
+        return self._u.astype(np.float64), status
+
+    @property
+    def xc(self) -> np.ndarray:
+        return self._xc.astype(np.float64)
+
+
+def build_host_controller(cfg: Config, precision: str | None = None, sample_rate: float | None = None,
+                          method: str | None = None) -> HostController:
+    """Generate the host variant of the controller and build it (cached)."""
+    precision = precision or cfg.sampled.precision
+    sample_rate = sample_rate or cfg.sampled.sample_rate
+    src = controller_sources(cfg, precision, sample_rate, "host", method)
+
+    def write(folder: Path) -> list[Path]:
+        (folder / "cndsc_ctrl.c").write_text(src.c)
+        (folder / "cndsc_ctrl.h").write_text(src.h)
+        return [folder / "cndsc_ctrl.c"]
+
+    identity = src.step.serialize().encode() + src.init.serialize().encode()
+    lib = cached_build(write, identity, {"controller": "host", "precision": precision,
+                                         "sample_rate": sample_rate}, HOST_CTRL_FLAGS)
+    return HostController(lib, cfg.n, src.step.nnz_in(5), precision)
+
+
+def samples_per_output(cfg: Config) -> int:
+    """Controller samples per output sample; refuses rates that do not divide."""
+    ratio = cfg.sampled.sample_rate / cfg.simulation.output_rate
+    k = int(round(ratio))
+    if k < 1 or abs(ratio - k) > 1e-9 * ratio:
+        raise ConfigError(f"sampled.sample_rate: must be a whole multiple of simulation.output_rate "
+                          f"({cfg.simulation.output_rate:g} Hz), got {cfg.sampled.sample_rate:g} Hz")
+    return k
+
+
+@dataclass
+class _PlantStepper:
+    """CVODES on the plant over one sample, u held; a zero-copy buffer per call."""
+
+    cfg: Config
+    ts: float
+
+    def __post_init__(self):
+        sim, n = self.cfg.simulation, self.cfg.n
+        plant = build_plant(self.cfg.plant, sim.smoothing)
+        tau, x, p = ca.SX.sym("tau"), ca.SX.sym("x", 4 * n), ca.SX.sym("p", 1 + n)
+        dae = {"t": tau, "x": x, "p": p, "ode": plant(p[0] + tau, x, p[1:])[0]}
+        opts = dict(abstol=sim.atol, reltol=sim.rtol, max_num_steps=sim.max_steps,
+                    linear_solver=sim.linear_solver, disable_internal_warnings=True,
+                    linear_multistep_method=sim.cvodes_method, nonlinear_solver_iteration=sim.nonlinear_iteration)
+        self.F = ca.integrator("plant_sample", "cvodes", dae, 0.0, [self.ts], opts)
+        self.buf, self.evaluate = self.F.buffer()
+        self.x0, self.p, self.xf = np.zeros(4 * n), np.zeros(1 + n), np.zeros(4 * n)
+        self.buf.set_arg(ca.integrator_in().index("x0"), memoryview(self.x0))
+        self.buf.set_arg(ca.integrator_in().index("p"), memoryview(self.p))
+        self.buf.set_res(ca.integrator_out().index("xf"), memoryview(self.xf))
+
+    def __call__(self, t0: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self.x0[:] = x
+        self.p[0] = t0
+        self.p[1:] = u
+        self.evaluate()  # raises RuntimeError on a solver failure
+        return self.xf.copy()
+
+
+def simulate_sampled(cfg: Config, progress: bool | None = None, record: dict | None = None) -> SimulationResult:
+    """The sampled-data closed loop over [0, t_final].
+
+    Measurements at every sample: q (quantised to the encoder's counts when set),
+    qdot, current (plus Gaussian noise when set). ``record``, if a dict, receives
+    the controller's inputs and outputs at every sample (for replay files)."""
+    from tqdm import tqdm
+
+    wall0 = time.perf_counter()
+    sim, smp, n = cfg.simulation, cfg.sampled, cfg.n
+    per_out = samples_per_output(cfg)
+    ts = 1.0 / smp.sample_rate
+    cl = build_closed_loop(cfg)
+    ctrl = build_host_controller(cfg)
+    plant = _PlantStepper(cfg, ts)
+    ref = build_reference(cfg.reference)
+    t_out = output_grid(sim.t_final, sim.output_rate)
+    n_samples = (len(t_out) - 1) * per_out
+    rng = np.random.default_rng(smp.seed)
+    quantum = 2 * np.pi / smp.encoder_counts if smp.encoder_counts else 0.0
+
+    def measure(x):
+        q, qd, i = x[0:n], x[n:2 * n], x[2 * n:3 * n]
+        if quantum:
+            q = np.round(q / quantum) * quantum
+        if smp.current_noise:
+            i = i + rng.normal(0.0, smp.current_noise, n)
+        return q, qd, i
+
+    X = np.empty((len(t_out), cl.layout.size))
+    U = np.empty((len(t_out), n))
+    xp = np.zeros(4 * n)  # SPEC.md: the plant starts at rest
+    r = ref.map(n_samples + 1)(ts * np.arange(n_samples + 1)[None, :])
+    refs = np.asarray(r[0]).T, np.asarray(r[1]).T  # q_ref, qdot_ref at every sample
+    if record is not None:
+        record.update(inputs=np.empty((n_samples, 5, n)), u=np.empty((n_samples, n)))
+    status = ctrl.init(*measure(xp), refs[0][0], refs[1][0])
+    ok, message, done = status == 0, "ok", 0
+    if not ok:
+        message = f"controller init failed: {STATUS.get(status, status)}"
+    bar = tqdm(total=float(t_out[-1]), unit="s", desc=f"simulate (sampled {smp.sample_rate:g} Hz)", delay=1.0,
+               disable=(None if progress is None else not progress), leave=False,
+               bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+    try:
+        for k in range(n_samples if ok else 0):
+            y = measure(xp)
+            u, status = ctrl.step(*y, refs[0][k], refs[1][k])
+            if status not in (0, 1):
+                ok, message = False, f"controller step at t = {k * ts:.6g} s: {STATUS.get(status, status)}"
+                break
+            if record is not None:
+                record["inputs"][k] = (*y, refs[0][k], refs[1][k])
+                record["u"][k] = u
+            if k % per_out == 0:
+                j = k // per_out
+                X[j, : 4 * n], X[j, 4 * n:], U[j] = xp, ctrl.xc, u
+            try:
+                xp = plant(k * ts, xp, u)
+            except RuntimeError as exc:
+                ok, message = False, f"cvodes failed on the plant after t = {k * ts:.6g} s: {str(exc).splitlines()[-1]}"
+                break
+            if (k + 1) % per_out == 0:
+                done = (k + 1) // per_out
+                bar.update(float(t_out[done] - bar.n))
+        if ok:  # the last output sample: state after the final sample, u it would apply next
+            y = measure(xp)
+            X[done, : 4 * n], X[done, 4 * n:] = xp, ctrl.xc
+            U[done] = ctrl.step(*y, refs[0][-1], refs[1][-1])[0] if n_samples else 0.0
+    finally:
+        bar.close()
+    t_out, X, U = t_out[: done + 1], X[: done + 1], U[: done + 1]
+    res = SimulationResult(t_out, X, cl.layout, "sampled", ok, message,
+                           {"samples": done * per_out, "sample_rate": smp.sample_rate})
+    res.signals = evaluate_signals(cl, t_out, X)
+    res.signals["voltage"] = U  # the held output of the generated step, not the continuous law
+    res.wall_time = time.perf_counter() - wall0
+    return res
+
+
+def write_replay(path: Path, record: dict, precision: str) -> None:
+    """Replay file for the MCU harness (codegen/mcu/main.c), little-endian:
+    magic 'CNDSCRP1', u32 version=1, n, steps, real size; then per step the inputs
+    q, qdot, current, q_ref, qdot_ref and the host float64 output u, as reals."""
+    inputs, u = record["inputs"], record["u"]
+    steps, _, n = inputs.shape
+    dtype = np.dtype("<f4") if precision == "float32" else np.dtype("<f8")
+    rows = np.concatenate([inputs.reshape(steps, 5 * n), u], axis=1).astype(dtype)
+    head = REPLAY_MAGIC + struct.pack("<4I", 1, n, steps, dtype.itemsize)
+    atomic_write_bytes(path, head + rows.tobytes())
+

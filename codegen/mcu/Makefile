@@ -1,0 +1,51 @@
+# QEMU harness for the generated controller (mps2-an386: Cortex-M4F).
+#   make -C codegen/mcu CTRL_DIR=DIR run     build DIR/libcndsc_ctrl.a, the harness, run it
+#   make -C codegen/mcu CTRL_DIR=DIR check   no double-precision code in the linked image
+#   make -C codegen/mcu CTRL_DIR=DIR size    flash and RAM of the image
+# DIR is what `cndsc codegen --target mcu --out DIR` wrote (absolute, or relative to
+# where make is invoked). Build products go to DIR/harness/.
+CROSS ?= arm-none-eabi-
+CC = $(CROSS)gcc
+NM = $(CROSS)nm
+SIZE = $(CROSS)size
+QEMU ?= qemu-system-arm
+ifeq ($(CTRL_DIR),)
+$(error set CTRL_DIR to the folder written by `cndsc codegen --target mcu`)
+endif
+# make -C changes directory first: resolve a relative CTRL_DIR against the caller's
+CTRL := $(abspath $(if $(filter /%,$(CTRL_DIR)),$(CTRL_DIR),$(PWD)/$(CTRL_DIR)))
+OUT := $(CTRL)/harness
+HERE := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
+CFLAGS = -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -O2 -Wall -Wextra -Werror -std=c99 \
+         -ffunction-sections -fdata-sections
+LDFLAGS = -T $(HERE)/mps2_an386.ld -nostartfiles --specs=nano.specs -Wl,--gc-sections -Wl,-Map=$(OUT)/harness.map
+ELF = $(OUT)/harness.elf
+
+all: $(ELF)
+
+$(CTRL)/libcndsc_ctrl.a: $(CTRL)/cndsc_ctrl.c $(CTRL)/cndsc_ctrl.h
+	$(MAKE) -C $(CTRL)
+
+$(ELF): $(HERE)/startup.c $(HERE)/main.c $(HERE)/semihost.c $(HERE)/semihost.h $(HERE)/mps2_an386.ld \
+        $(CTRL)/libcndsc_ctrl.a
+	mkdir -p $(OUT)
+	$(CC) $(CFLAGS) -I$(CTRL) -I$(HERE) $(HERE)/startup.c $(HERE)/main.c $(HERE)/semihost.c \
+	    $(LDFLAGS) -L$(CTRL) -lcndsc_ctrl -lm -o $@
+
+# -icount shift=0: one instruction per ns of virtual time, which SysTick counts
+run: $(ELF)
+	cd $(CTRL) && $(QEMU) -M mps2-an386 -nographic -monitor none -serial none \
+	    -semihosting-config enable=on,target=native -icount shift=0 -kernel $(ELF)
+
+check: $(ELF)
+	@! $(NM) $(ELF) | grep -E ' (__aeabi_d[a-z0-9]*|exp|sin|cos|fabs|tanh|log1p|sqrt|fmax|fmin|pow)$$' \
+	    || (echo 'double-precision code in the image'; false)
+	@echo 'no double-precision helpers or math functions in $(ELF)'
+
+size: $(ELF)
+	$(SIZE) $(ELF)
+
+clean:
+	rm -rf $(OUT)
+
+.PHONY: all run check size clean
