@@ -91,6 +91,10 @@ def _cmd_config(args) -> int:
 
 def _cmd_simulate(args) -> int:
     cfg = _resolve(args)
+    if cfg.simulation.controller == "sampled":
+        from .sampled import samples_per_output
+
+        samples_per_output(cfg)  # refuse a rate that does not divide before anything is written
     name = args.preset or (Path(args.config).stem if args.config else "case1")
     out = Path(args.out) if args.out else Path("runs") / name
     try:
@@ -102,9 +106,8 @@ def _cmd_simulate(args) -> int:
     from .metrics import compute_metrics
 
     if cfg.simulation.controller == "sampled":
-        from .sampled import samples_per_output, simulate_sampled
+        from .sampled import simulate_sampled
 
-        samples_per_output(cfg)  # refuse a rate that does not divide before any work
         res = simulate_sampled(cfg)
     else:
         from .simulation import simulate

@@ -29,7 +29,8 @@ from .config import Config, to_toml
 from .discrete import build_discrete_init, build_discrete_step
 from .layout import CONTROLLER_STATES, StateLayout
 
-__all__ = ["PRECISIONS", "ControllerSources", "controller_sources", "to_single_precision", "write_controller"]
+__all__ = ["PRECISIONS", "ControllerSources", "controller_sources", "to_single_precision", "write_controller",
+           "size_report"]
 
 PRECISIONS = {"float32": "float", "float64": "double"}
 _MATH = ("exp", "expm1", "log", "log1p", "sqrt", "pow", "fabs", "fmax", "fmin", "floor", "ceil", "sin", "cos",
@@ -134,3 +135,32 @@ def write_controller(cfg: Config, out: Path, precision: str, sample_rate: float,
         }))
         paths += [out / "Makefile", out / "README.md"]
     return paths
+
+
+def size_report(ctrl_dir: Path, harness_dir: Path | None = None) -> dict:
+    """Flash and RAM of the controller on the Cortex-M4F, from the probe images of
+    ``codegen/mcu`` (needs arm-none-eabi-gcc): flash and static RAM are the probe
+    image minus an empty one (libm code included); the stack is the deepest frame of
+    the generated code plus the step's own, from ``-fstack-usage``."""
+    import subprocess
+
+    harness_dir = harness_dir or codegen_dir() / "mcu"
+    ctrl_dir = Path(ctrl_dir).resolve()
+    subprocess.run(["make", "-s", "-C", str(harness_dir), f"CTRL_DIR={ctrl_dir}", "size"], check=True,
+                   capture_output=True, text=True)
+    sizes = {}
+    for name in ("probe", "baseline"):
+        out = subprocess.run(["arm-none-eabi-size", str(ctrl_dir / "harness" / f"{name}.elf")], check=True,
+                             capture_output=True, text=True).stdout.splitlines()[1].split()
+        sizes[name] = dict(text=int(out[0]), data=int(out[1]), bss=int(out[2]))
+    frames = {}
+    for line in (ctrl_dir / "cndsc_ctrl.su").read_text().splitlines():
+        where, size, _ = line.split("\t")
+        frames[where.rsplit(":", 1)[-1]] = int(size)
+    step = frames.get("cndsc_ctrl_step", 0)
+    deepest = max((v for k, v in frames.items() if k.startswith("cndsc__f")), default=0)
+    p, b = sizes["probe"], sizes["baseline"]
+    flash = (p["text"] + p["data"]) - (b["text"] + b["data"])
+    static_ram = (p["data"] + p["bss"]) - (b["data"] + b["bss"])
+    return {"flash_bytes": flash, "static_ram_bytes": static_ram, "stack_bytes": step + deepest,
+            "ram_bytes": static_ram + step + deepest}

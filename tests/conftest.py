@@ -42,3 +42,17 @@ def sanitizers(cc) -> tuple[str, ...]:
         if p.returncode != 0 or subprocess.run([str(Path(d) / "t")]).returncode != 0:
             missing_tool(f"AddressSanitizer/UBSan for {cc} ({p.stderr.strip()[:200]})")
     return flags
+
+
+@pytest.fixture(scope="session")
+def arm_tools() -> None:
+    """The Cortex-M4F toolchain, newlib and QEMU."""
+    import shutil
+
+    for tool in ("arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-none-eabi-size", "qemu-system-arm", "make"):
+        if shutil.which(tool) is None:
+            missing_tool(tool)
+    probe = subprocess.run(["arm-none-eabi-gcc", "-print-file-name=libm.a", "-mcpu=cortex-m4", "-mthumb",
+                            "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"], capture_output=True, text=True)
+    if not Path(probe.stdout.strip()).is_file():
+        missing_tool("newlib for arm-none-eabi (libnewlib-arm-none-eabi)")

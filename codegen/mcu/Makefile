@@ -1,7 +1,8 @@
 # QEMU harness for the generated controller (mps2-an386: Cortex-M4F).
 #   make -C codegen/mcu CTRL_DIR=DIR run     build DIR/libcndsc_ctrl.a, the harness, run it
 #   make -C codegen/mcu CTRL_DIR=DIR check   no double-precision code in the linked image
-#   make -C codegen/mcu CTRL_DIR=DIR size    flash and RAM of the image
+#   make -C codegen/mcu CTRL_DIR=DIR size    flash and RAM of the harness, and of the controller
+#                                            alone (probe image minus an empty one)
 # DIR is what `cndsc codegen --target mcu --out DIR` wrote (absolute, or relative to
 # where make is invoked). Build products go to DIR/harness/.
 CROSS ?= arm-none-eabi-
@@ -42,8 +43,16 @@ check: $(ELF)
 	    || (echo 'double-precision code in the image'; false)
 	@echo 'no double-precision helpers or math functions in $(ELF)'
 
-size: $(ELF)
-	$(SIZE) $(ELF)
+PROBE_SRC = $(HERE)/startup.c $(HERE)/semihost.c $(HERE)/probe.c
+$(OUT)/probe.elf: $(PROBE_SRC) $(HERE)/mps2_an386.ld $(CTRL)/libcndsc_ctrl.a
+	mkdir -p $(OUT)
+	$(CC) $(CFLAGS) -I$(CTRL) -I$(HERE) $(PROBE_SRC) $(LDFLAGS) -L$(CTRL) -lcndsc_ctrl -lm -o $@
+$(OUT)/baseline.elf: $(PROBE_SRC) $(HERE)/mps2_an386.ld
+	mkdir -p $(OUT)
+	$(CC) $(CFLAGS) -DBASELINE -I$(CTRL) -I$(HERE) $(PROBE_SRC) $(LDFLAGS) -o $@
+
+size: $(ELF) $(OUT)/probe.elf $(OUT)/baseline.elf
+	$(SIZE) $(ELF) $(OUT)/probe.elf $(OUT)/baseline.elf
 
 clean:
 	rm -rf $(OUT)
