@@ -46,6 +46,8 @@ __all__ = [
     "to_dict",
 ]
 
+#: results hold every state and signal at every output sample (~2 kB a sample)
+MAX_OUTPUT_SAMPLES = 1_000_000
 INTEGRATORS = ("cvodes", "idas", "scipy", "cvodes-c", "rk4-c", "euler-c")
 SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
@@ -376,6 +378,13 @@ def _check_relations(cfg: Config) -> None:
                     f"{prefix}.break_left[{j}]: must be < break_right[{j}] "
                     f"(got break_left = {bl!r}, break_right = {br!r})"
                 )
+    samples = cfg.simulation.t_final * cfg.simulation.output_rate
+    if samples > MAX_OUTPUT_SAMPLES:
+        raise ConfigError(
+            f"simulation.t_final: {cfg.simulation.t_final:g} s at simulation.output_rate = "
+            f"{cfg.simulation.output_rate:g} Hz is {samples:.3g} output samples; at most "
+            f"{MAX_OUTPUT_SAMPLES:.0e} fit in memory (lower the output rate)"
+        )
     lo, hi = cfg.controller.rbf.center_range
     if not lo <= hi:
         raise ConfigError(f"controller.rbf.center_range: expected [low, high] with low <= high, got {[lo, hi]!r}")

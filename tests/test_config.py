@@ -91,6 +91,10 @@ BAD = [
     ("controller.rbf.center_range=[5, -5]", "controller.rbf.center_range", "low <= high"),
     ("controller.rbf.width=0", "controller.rbf.width", "> 0"),
     ("plant.friction.stribeck_velocity=[0, 1]", "plant.friction.stribeck_velocity[0]", "> 0"),
+    ("simulation.t_final=1e9", "simulation.t_final", "output samples"),
+    ("sampled.precision='float16'", "sampled.precision", "unknown value"),
+    ("sampled.sample_rate=0", "sampled.sample_rate", "> 0"),
+    ("plant.motor.voltage_limit=-1", "plant.motor.voltage_limit", ">= 0"),
 ]
 
 
