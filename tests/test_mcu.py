@@ -116,7 +116,7 @@ def test_qemu_reports_instructions_per_step_within_target(qemu_run):
     _, _, v = qemu_run
     # calibration: a loop of 2e6 instructions reads 50000 ticks (40 instructions a tick)
     assert 45000 <= v["calibration_ticks_for_2000000_instructions"] <= 55000
-    # target <= 4200 (half of a 20 kHz loop at 168 MHz); measured 2960
+    # target <= 4200 (half of a 20 kHz loop at 168 MHz); measured 2591
     assert 500 < v["instructions_per_step"] <= 4200
 
 
