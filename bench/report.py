@@ -92,7 +92,9 @@ def report(data: dict) -> str:
     # --- RHS
     rhs = {name: v["median"] / v["evals"] for name, v in m.items() if name.startswith("test_rhs_")}
     numpy_rhs = rhs["test_rhs_numpy"]
-    lines += ["| RHS evaluation (case1, 128 states) | time per evaluation | speed-up vs NumPy |",
+    from cndsc.layout import StateLayout
+
+    lines += [f"| RHS evaluation (case1, {StateLayout(2, 25).size} states) | time per evaluation | speed-up vs NumPy |",
               "|---|---|---|"]
     labels = {"test_rhs_numpy": "NumPy model", "test_rhs_casadi_vm": "CasADi VM, called from Python",
               "test_rhs_c_ctypes_per_call": "compiled C, one ctypes call each",

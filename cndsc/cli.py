@@ -59,6 +59,19 @@ def _parser() -> argparse.ArgumentParser:
                      help="mcu: length of the replay.bin recorded for the QEMU harness (0: none)")
     gen.add_argument("--out", metavar="DIR", default="cndsc_c", help="output folder (default ./cndsc_c)")
 
+    cmp_ = sub.add_parser("compare", help="run several control laws on one configuration")
+    _add_config_args(cmp_)
+    cmp_.add_argument("--controllers", metavar="A,B,...",
+                      help="controller kinds (default: all of cndsc, nn-dsc, dsc, backstepping, pd-gravity)")
+    cmp_.add_argument("--t-final", type=float, metavar="T", help="simulated time [s]")
+    cmp_.add_argument("--integrator", choices=INTEGRATORS, help="default: simulation.integrator")
+    cmp_.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    cmp_.add_argument("--no-plot", action="store_true", help="skip the figures")
+
+    cx = sub.add_parser("complexity", help="operation count of the control law: DSC against backstepping")
+    _add_config_args(cx)
+    cx.add_argument("--steps", type=int, default=5, help="longest strict-feedback chain (default 5)")
+
     sub.add_parser("presets", help="list the shipped presets")
 
     cfg = sub.add_parser("config", help="print the resolved configuration as TOML")
@@ -192,6 +205,37 @@ def _codegen_mcu(cfg, args, out: Path) -> int:
     return EXIT_OK
 
 
+def _cmd_compare(args) -> int:
+    from .compare import compare, parse_controllers
+
+    cfg = _resolve(args)
+    kinds = parse_controllers(args.controllers)
+    if cfg.simulation.controller != "continuous":
+        raise ConfigError("simulation.controller: compare runs the continuous laws; set it to 'continuous'")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot create the folder: {exc.strerror}") from None
+    doc = compare(cfg, kinds, out, plot=not args.no_plot)
+    sys.stdout.write((out / "compare.md").read_text())
+    failed = [k for k, m in doc["controllers"].items() if not m["success"]]
+    if failed:
+        print(f"cndsc: integration failed for {', '.join(failed)} (partial results in compare.json)",
+              file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def _cmd_complexity(args) -> int:
+    from .complexity import report
+
+    if not 1 <= args.steps <= 8:
+        raise ConfigError(f"--steps: expected 1 to 8, got {args.steps}")
+    sys.stdout.write(report(_resolve(args), args.steps))
+    return EXIT_OK
+
+
 def _print_summary(m: dict, out: Path) -> None:
     fmt = lambda v: ", ".join(f"{x:.4g}" for x in v)  # noqa: E731
     print(f"{'partial' if m['partial'] else 'done'}: t = {m['t_end']:.4g} s, "
@@ -203,8 +247,9 @@ def _print_summary(m: dict, out: Path) -> None:
     print(f"  results in {out}/")
 
 
-COMMANDS = {"simulate": _cmd_simulate, "codegen": _cmd_codegen, "presets": _cmd_presets,
-            "config": _cmd_config}
+COMMANDS = {"simulate": _cmd_simulate, "codegen": _cmd_codegen, "compare": _cmd_compare,
+            "complexity": _cmd_complexity,
+            "presets": _cmd_presets, "config": _cmd_config}
 
 
 def main(argv: list[str] | None = None) -> int:

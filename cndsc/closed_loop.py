@@ -62,8 +62,8 @@ def build_closed_loop(cfg: Config) -> ClosedLoop:
     a = ca.SX.sym("a", n)
     xp, xc = x[: layout.plant_size], x[layout.plant_size :]
     q, qd, i = xp[0:n], xp[n : 2 * n], xp[2 * n : 3 * n]
-    qr, qdr = ref(t)
-    c = ctrl(q=q, qdot=qd, current=i, q_ref=qr, qdot_ref=qdr, xc=xc)
+    qr, qdr, qddr, qdddr = ref(t)
+    c = ctrl(q=q, qdot=qd, current=i, q_ref=qr, qdot_ref=qdr, xc=xc, qddot_ref=qddr, qdddot_ref=qdddr)
     u = c["voltage"]
     p = plant(t=t, x=xp, u=u)
     # plant and nominal model share cos q2, sin q2, ...: merge common subexpressions
@@ -92,7 +92,7 @@ def build_closed_loop(cfg: Config) -> ClosedLoop:
 
     t0 = 0.0
     x0p = np.zeros(layout.plant_size)  # SPEC.md: plant starts at rest
-    qr0, qdr0 = ref(t0)
+    qr0, qdr0 = ref(t0)[:2]
     xc0 = build_controller_init(cfg, ctrl)(x0p[0:n], x0p[n : 2 * n], x0p[2 * n : 3 * n], qr0, qdr0)
     x0 = ca.Function("initial_state", [], [ca.vertcat(x0p, xc0)], [], ["x0"])
 

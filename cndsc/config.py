@@ -34,6 +34,8 @@ __all__ = [
     "Nominal",
     "Rbf",
     "Controller",
+    "Pd",
+    "CONTROLLER_KINDS",
     "Sampled",
     "INTEGRATORS",
     "SCIPY_METHODS",
@@ -163,8 +165,23 @@ class Rbf:
     width: float = _f(20.0, "pos", doc="sigma")
 
 
+#: control laws, docs/baselines.md
+CONTROLLER_KINDS = ("cndsc", "nn-dsc", "dsc", "backstepping", "pd-gravity")
+
+
+@dataclass(frozen=True)
+class Pd:
+    """Gains of the pd-gravity baseline (docs/baselines.md)."""
+
+    kp: tuple[float, ...] = _vec((2609.0, 543.0), "nonneg", doc="position gain [N m/rad]")
+    kd: tuple[float, ...] = _vec((174.0, 36.2), "nonneg", doc="velocity gain [N m s/rad]")
+    current_kp: float = _f(1.98, "nonneg", doc="current loop P [V/A]")
+    current_ki: float = _f(2607.5, "nonneg", doc="current loop I [V/(A s)]")
+
+
 @dataclass(frozen=True)
 class Controller:
+    kind: str = _f("cndsc", kind="str", choices=CONTROLLER_KINDS)
     k: tuple[float, ...] = _vec((15.0, 25.0, 20.0), "pos", length=3)
     tau: tuple[float, ...] = _vec((0.005, 0.025), "pos", length=2, doc="filters (18), (26) [s]")
     gamma: tuple[float, ...] = _vec((1.0, 1.0), "nonneg", length=2)
@@ -176,6 +193,7 @@ class Controller:
     friction_compensation: str = _f("observer", kind="str", choices=("observer", "none"))
     dead_zone_inverse: bool = _f(True, kind="bool")
     rbf: Rbf = field(default_factory=Rbf)
+    pd: Pd = field(default_factory=Pd)
     nominal: Nominal = field(default_factory=Nominal)
 
 
@@ -297,6 +315,7 @@ _TABLES = {
     (Nominal, "friction"): Friction,
     (Nominal, "dead_zone"): DeadZone,
     (Controller, "rbf"): Rbf,
+    (Controller, "pd"): Pd,
     (Controller, "nominal"): Nominal,
 }
 

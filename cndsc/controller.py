@@ -8,12 +8,14 @@ only the nominal model (``cfg.controller.nominal``).
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 
 from .config import Config, DeadZone, Rbf
 from .layout import CONTROLLER_STATES, StateLayout
-from .plant import inverse, lugre, rigid_body
+from .plant import dead_zone, inverse, lugre, rigid_body
 
 __all__ = ["rbf_basis", "dead_zone_inverse", "build_controller", "build_controller_init", "SIGNALS"]
 
@@ -94,12 +96,21 @@ def _controller_states(layout: StateLayout) -> dict[str, ca.SX]:
     return syms
 
 
-def _flatten(parts: dict[str, ca.SX]) -> ca.SX:
-    return ca.vertcat(*[ca.vec(parts[name]) for name in CONTROLLER_STATES])
+def _flatten(parts: dict[str, ca.SX], layout: StateLayout) -> ca.SX:
+    """The controller part of the state vector from named parts; missing ones are 0
+    (a state a control law does not use keeps its initial value)."""
+    return ca.vertcat(*[ca.vec(parts[name]) if name in parts else ca.vec(ca.SX.zeros(*layout.shape(name)))
+                        for name in CONTROLLER_STATES])
+
+
+INPUTS = ("q", "qdot", "current", "q_ref", "qdot_ref", "xc", "qddot_ref", "qdddot_ref")
 
 
 def build_controller(cfg: Config) -> ca.Function:
-    """(q, qdot, current, q_ref, qdot_ref, xc) -> (voltage, xc_dot, *SIGNALS)."""
+    """(q, qdot, current, q_ref, qdot_ref, xc, qddot_ref, qdddot_ref) -> (voltage, xc_dot, *SIGNALS).
+
+    ``cfg.controller.kind`` selects the law (docs/baselines.md); only backstepping
+    reads the reference's second and third derivatives."""
     c, nom, eps = cfg.controller, cfg.controller.nominal, cfg.simulation.smoothing
     n, N = cfg.n, c.rbf.nodes
     layout = StateLayout(n, N)
@@ -107,26 +118,19 @@ def build_controller(cfg: Config) -> ca.Function:
     tau2, tau3 = c.tau
     g1, g2 = c.gamma
     d1, d2 = c.delta
-    gz1, gz2 = c.gamma_z
+    gz1, gz2 = c.gamma_z if c.kind == "cndsc" else (0.0, 0.0)  # nn-dsc: no composite learning
     b1, b2g = c.beta
     nk = nom.motor.gear_ratio * nom.motor.torque_constant
     Ln, Rn, kbn = nom.motor.inductance, nom.motor.resistance, nom.motor.back_emf_constant
 
     q, qd, i = (ca.SX.sym(s, n) for s in ("q", "qdot", "current"))
     qr, qdr = ca.SX.sym("q_ref", n), ca.SX.sym("qdot_ref", n)
+    qddr, qdddr = ca.SX.sym("qddot_ref", n), ca.SX.sym("qdddot_ref", n)
     xs = _controller_states(layout)
     x2c, x3c, z1, z2, z3 = (xs[s] for s in ("x2c", "x3c", "z1", "z2", "z3"))
     x2h, x3h, mu1, mu2, zh, W1, W2 = (xs[s] for s in ("x2hat", "x3hat", "mu1", "mu2", "zhat", "W1", "W2"))
 
-    # Step 1, (15)-(21)
-    s1 = q - qr
-    x2d = qdr - k1 * s1  # (17)
-    x2c_dot = (x2d - x2c) * (1 / tau2)  # (18)
-    z1_dot = -k1 * z1 + z2 + (x2c - x2d)  # (20)
-    v1 = s1 - z1  # (21)
-
-    # Step 2, (23)-(35)
-    s2 = qd - x2c
+    # nominal model, friction observer, feedforward: shared by every law
     phi = rbf_basis(c.rbf, 5 * n)(ca.vertcat(q, qd, i, qr, qdr))  # (14), X1 = X2
     Mn, Cn, Gn = rigid_body(nom.links, "rigid_body_nominal")(q, qd)
     gn = inverse(Mn)
@@ -134,40 +138,76 @@ def build_controller(cfg: Config) -> ca.Function:
     f2 = ca.mtimes(gn, ca.mtimes(Cn, qd) + Gn)
     zh_dot, Tf_obs = lugre(nom.friction, eps, "lugre_observer")(qd, zh)
     Tf_hat = Tf_obs if c.friction_compensation == "observer" else ca.SX.zeros(n)
-    W1phi = ca.mtimes(W1.T, phi)
-    # (25); b2^-1 = M_n / (n k_t)
-    x3d_star = ca.mtimes(Mn, -W1phi - mu1 + ca.mtimes(gn, Tf_hat) + f2 + x2c_dot - s1 - k2 * s2) * (1 / nk)
-    if c.dead_zone_inverse:  # (3)-(4) on tau* = n k_t x3d*
-        x3d = dead_zone_inverse(nom.dead_zone, eps)(nk * x3d_star) * (1 / nk)
-    else:
-        x3d = x3d_star
-    x3c_dot = (x3d - x3c) * (1 / tau3)  # (26)
-    z2_dot = ca.mtimes(b2, z3 + x3c - x3d) - z1 - k2 * z2  # (28)
-    v2 = s2 - z2  # (29)
-    z1nn = qd - x2h  # (31)
-    x2h_dot = ca.mtimes(b2, i) - f2 - ca.mtimes(gn, Tf_hat) + W1phi + mu1 + b1 * z1nn  # (32)
-    e2 = v2 + gz1 * z1nn
-    W1_dot = g1 * (ca.mtimes(phi, e2.T) - d1 * W1)  # (34) as (50)
-    mu1_dot = c.nu_mu * e2  # (35)
-
-    # Step 3, (36)-(47)
-    s3 = i - x3c
     f3_hat = -(Rn * i + kbn * qd) * (1 / Ln) if c.electrical_feedforward else ca.SX.zeros(n)
-    W2phi = ca.mtimes(W2.T, phi)
-    u = Ln * (-f3_hat - W2phi - mu2 - k3 * s3 - ca.mtimes(b2.T, s2) + x3c_dot)  # (38)
-    z3_dot = -k3 * z3 - ca.mtimes(b2.T, z2)  # (40)
-    v3 = s3 - z3  # (41)
-    z2nn = i - x3h  # (43)
-    x3h_dot = f3_hat + W2phi + mu2 + u * (1 / Ln) + b2g * z2nn  # (44)
-    e3 = v3 + gz2 * z2nn
-    W2_dot = g2 * (ca.mtimes(phi, e3.T) - d2 * W2)  # (46)
-    mu2_dot = c.nu_mu * e3  # (47)
+    dzi = dead_zone_inverse(nom.dead_zone, eps)
 
-    derivs = dict(
-        x2c=x2c_dot, x3c=x3c_dot, z1=z1_dot, z2=z2_dot, z3=z3_dot, x2hat=x2h_dot,
-        x3hat=x3h_dot, mu1=mu1_dot, mu2=mu2_dot, zhat=zh_dot, W1=W1_dot, W2=W2_dot,
-    )
-    xc = _flatten(xs)
+    def current_command(x_star):  # (3)-(4) on the torque n k_t x*
+        return dzi(nk * x_star) * (1 / nk) if c.dead_zone_inverse else x_star
+
+    s1 = q - qr
+    z1nn, z2nn = qd - x2h, i - x3h  # (31), (43)
+    derivs: dict[str, ca.SX] = {"zhat": zh_dot}
+    if c.kind in ("cndsc", "nn-dsc", "dsc"):
+        learn = c.kind != "dsc"
+        W1phi = ca.mtimes(W1.T, phi) if learn else ca.SX.zeros(n)
+        W2phi = ca.mtimes(W2.T, phi) if learn else ca.SX.zeros(n)
+        m1, m2 = (mu1, mu2) if learn else (ca.SX.zeros(n), ca.SX.zeros(n))
+        # Step 1, (15)-(21)
+        x2d = qdr - k1 * s1  # (17)
+        x2c_dot = (x2d - x2c) * (1 / tau2)  # (18)
+        z1_dot = -k1 * z1 + z2 + (x2c - x2d)  # (20)
+        v1 = s1 - z1  # (21)
+        # Step 2, (23)-(35); b2^-1 = M_n / (n k_t)
+        s2 = qd - x2c
+        x3d_star = ca.mtimes(Mn, -W1phi - m1 + ca.mtimes(gn, Tf_hat) + f2 + x2c_dot - s1 - k2 * s2) * (1 / nk)  # (25)
+        x3d = current_command(x3d_star)
+        x3c_dot = (x3d - x3c) * (1 / tau3)  # (26)
+        z2_dot = ca.mtimes(b2, z3 + x3c - x3d) - z1 - k2 * z2  # (28)
+        v2 = s2 - z2  # (29)
+        # Step 3, (36)-(47)
+        s3 = i - x3c
+        u = Ln * (-f3_hat - W2phi - m2 - k3 * s3 - ca.mtimes(b2.T, s2) + x3c_dot)  # (38)
+        z3_dot = -k3 * z3 - ca.mtimes(b2.T, z2)  # (40)
+        v3 = s3 - z3  # (41)
+        derivs.update(x2c=x2c_dot, x3c=x3c_dot, z1=z1_dot, z2=z2_dot, z3=z3_dot)
+        if c.kind == "cndsc":  # serial-parallel estimators (32), (44)
+            derivs["x2hat"] = ca.mtimes(b2, i) - f2 - ca.mtimes(gn, Tf_hat) + W1phi + mu1 + b1 * z1nn
+            derivs["x3hat"] = f3_hat + W2phi + mu2 + u * (1 / Ln) + b2g * z2nn
+        if learn:  # (34), (35), (46), (47), dimensions as in (50)
+            e2, e3 = v2 + gz1 * z1nn, v3 + gz2 * z2nn
+            derivs.update(W1=g1 * (ca.mtimes(phi, e2.T) - d1 * W1), mu1=c.nu_mu * e2,
+                          W2=g2 * (ca.mtimes(phi, e3.T) - d2 * W2), mu2=c.nu_mu * e3)
+    elif c.kind == "backstepping":  # no filters: the virtual controls' derivatives by AD
+        x2d = qdr - k1 * s1
+        x2d_dot = qddr - k1 * (qd - qdr)
+        s2 = qd - x2d
+        x3d_star = ca.mtimes(Mn, ca.mtimes(gn, Tf_hat) + f2 + x2d_dot - s1 - k2 * s2) * (1 / nk)
+        x3d = current_command(x3d_star)
+        # the nominal model's acceleration, with its dead zone when the inverse is on
+        torque_n = dead_zone(nom.dead_zone, eps)(nk * i) if c.dead_zone_inverse else nk * i
+        qdd_n = ca.mtimes(gn, torque_n - ca.mtimes(Cn, qd) - Gn - Tf_hat)
+        args = ca.vertcat(q, qd, zh, qr, qdr, qddr)
+        rates = ca.vertcat(qd, qdd_n, zh_dot, qdr, qddr, qdddr)
+        x3d_dot = ca.jtimes(x3d, args, rates)  # d/dt x3d along the nominal model
+        s3 = i - x3d
+        u = Ln * (-f3_hat - k3 * s3 - ca.mtimes(b2.T, s2) + x3d_dot)
+        x2c_dot = x3c_dot = ca.SX.zeros(n)  # no filters
+        v1, v2, v3 = s1 - z1, s2 - z2, s3 - z3  # the frozen compensators are 0
+    elif c.kind == "pd-gravity":
+        pd = c.pd
+        torque = np.asarray(pd.kp) * (qr - q) + np.asarray(pd.kd) * (qdr - qd) + Gn
+        x3d_star = torque * (1 / nk)
+        x3d = current_command(x3d_star)  # the current reference
+        xi = xs["xi"]
+        u = pd.current_kp * (x3d - i) + pd.current_ki * xi
+        derivs["xi"] = x3d - i
+        # diagnostics keep their cndsc meaning (docs/baselines.md)
+        x2d, s2, s3 = qdr - k1 * s1, qd - x2c, i - x3d
+        x2c_dot = x3c_dot = ca.SX.zeros(n)
+        v1, v2, v3 = s1 - z1, s2 - z2, s3 - z3
+    else:
+        raise ValueError(f"unknown controller.kind {c.kind!r}")
+
     signals = dict(
         x2d=x2d, x3d_star=x3d_star, x3d=x3d, s1=s1, s2=s2, s3=s3, v1=v1, v2=v2, v3=v3,
         z1nn=z1nn, z2nn=z2nn, phi=phi, friction_hat=Tf_hat, b2=b2, f2=f2, f3_hat=f3_hat,
@@ -175,9 +215,9 @@ def build_controller(cfg: Config) -> ca.Function:
     )
     return ca.Function(
         "controller",
-        [q, qd, i, qr, qdr, xc],
-        [u, _flatten(derivs)] + [signals[s] for s in SIGNALS],
-        ["q", "qdot", "current", "q_ref", "qdot_ref", "xc"],
+        [q, qd, i, qr, qdr, _flatten(xs, layout), qddr, qdddr],
+        [u, _flatten(derivs, layout)] + [signals[s] for s in SIGNALS],
+        list(INPUTS),
         ["voltage", "xc_dot", *SIGNALS],
     )
 
@@ -190,15 +230,19 @@ def build_controller_init(cfg: Config, controller: ca.Function | None = None) ->
     """
     n, N = cfg.n, cfg.controller.rbf.nodes
     layout = StateLayout(n, N)
-    ctrl = controller if controller is not None else build_controller(cfg)
+    # the same initial state for every law: x3c(0) from the cndsc law (docs/baselines.md)
+    if cfg.controller.kind != "cndsc" or controller is None:
+        controller = build_controller(dataclasses.replace(
+            cfg, controller=dataclasses.replace(cfg.controller, kind="cndsc")))
+    ctrl = controller
     q, qd, i = (ca.SX.sym(s, n) for s in ("q", "qdot", "current"))
     qr, qdr = ca.SX.sym("q_ref", n), ca.SX.sym("qdot_ref", n)
     zeros = {s: ca.SX.zeros(*layout.shape(s)) for s in CONTROLLER_STATES}
     x2d = qdr - cfg.controller.k[0] * (q - qr)
     xs = dict(zeros, x2c=x2d, x2hat=qd, x3hat=i)
-    x3d = ctrl(q=q, qdot=qd, current=i, q_ref=qr, qdot_ref=qdr, xc=_flatten(xs))["x3d"]
+    x3d = ctrl(q=q, qdot=qd, current=i, q_ref=qr, qdot_ref=qdr, xc=_flatten(xs, layout))["x3d"]
     xs["x3c"] = x3d
     return ca.Function(
-        "controller_init", [q, qd, i, qr, qdr], [_flatten(xs)],
+        "controller_init", [q, qd, i, qr, qdr], [_flatten(xs, layout)],
         ["q", "qdot", "current", "q_ref", "qdot_ref"], ["xc0"],
     )

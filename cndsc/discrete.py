@@ -54,7 +54,7 @@ def build_discrete_step(cfg: Config, sample_time: float, method: str = "euler") 
             W = xc[sl]
             xn[sl] = (1 - sample_time * g * d) * W + ca.vec(ca.mtimes(out["phi"], (sample_time * g * e).T))
     else:
-        k2 = ctrl(*y, xc + sample_time * k1)[1]
+        k2 = ctrl.call(dict(zip(("q", "qdot", "current", "q_ref", "qdot_ref"), y), xc=xc + sample_time * k1))["xc_dot"]
         xn = xc + sample_time / 2 * (k1 + k2)
     return ca.Function(STEP_NAME, [*y, xc], ca.cse([u, xn]),
                        ["q", "qdot", "current", "q_ref", "qdot_ref", "xc"], ["u", "xc_next"])

@@ -5,7 +5,8 @@ shape; matrices (the RBF weights, N x n) are stored column-major, i.e.
 ``W.reshape(-1, order="F")``, which is CasADi's native order. The layout depends only
 on n (joints) and N (RBF nodes).
 
-Order: q, qdot, current, zeta | x2c, x3c, z1, z2, z3, x2hat, x3hat, mu1, mu2, zhat, W1, W2
+Order: q, qdot, current, zeta | x2c, x3c, z1, z2, z3, x2hat, x3hat, mu1, mu2, zhat, xi, W1, W2
+(xi: the current-loop integral of the pd-gravity baseline, docs/baselines.md)
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ __all__ = ["StateLayout", "PLANT_STATES", "CONTROLLER_STATES"]
 #: plant states, each a vector of length n
 PLANT_STATES = ("q", "qdot", "current", "zeta")
 #: controller vectors (length n), then the two N x n weight matrices
-CONTROLLER_VECTORS = ("x2c", "x3c", "z1", "z2", "z3", "x2hat", "x3hat", "mu1", "mu2", "zhat")
+CONTROLLER_VECTORS = ("x2c", "x3c", "z1", "z2", "z3", "x2hat", "x3hat", "mu1", "mu2", "zhat", "xi")
 CONTROLLER_MATRICES = ("W1", "W2")
 CONTROLLER_STATES = CONTROLLER_VECTORS + CONTROLLER_MATRICES
 

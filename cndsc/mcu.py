@@ -25,7 +25,7 @@ import casadi as ca
 from . import __version__
 from .build import codegen_dir
 from .codegen import mark_parameters_used
-from .config import Config, to_toml
+from .config import Config, ConfigError, to_toml
 from .discrete import build_discrete_init, build_discrete_step
 from .layout import CONTROLLER_STATES, StateLayout
 
@@ -77,6 +77,10 @@ def controller_sources(cfg: Config, precision: str, sample_rate: float, target: 
     """The text of ``cndsc_ctrl.c`` and ``cndsc_ctrl.h`` for ``target`` 'mcu' or 'host'."""
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if cfg.controller.kind == "backstepping":
+        raise ConfigError("controller.kind: 'backstepping' needs the reference's second and third "
+                          "derivatives, which the drive step (q_ref, qdot_ref) does not take; "
+                          "simulate it with a continuous integrator")
     method = method or cfg.sampled.discretization
     ts = 1.0 / sample_rate
     step = build_discrete_step(cfg, ts, method)

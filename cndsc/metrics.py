@@ -26,6 +26,11 @@ def compute_metrics(res: SimulationResult, cfg: Config) -> dict:
         for j, f in enumerate(cfg.reference.frequency)
     ]
     sim = cfg.simulation
+    limit = cfg.plant.motor.voltage_limit
+    applied = np.clip(u, -limit, limit) if limit > 0 else u
+    power = applied * i  # electrical power into each motor [W]
+    energy = (np.sum((power[1:] + power[:-1]) * np.diff(t)[:, None], axis=0) / 2 if len(t) > 1
+              else np.zeros(u.shape[1]))
     return {
         "success": res.success,
         "partial": not res.success,
@@ -37,6 +42,8 @@ def compute_metrics(res: SimulationResult, cfg: Config) -> dict:
         "max_abs_error": np.abs(e).max(axis=0).tolist(),
         "max_abs_voltage": np.abs(u).max(axis=0).tolist(),
         "max_abs_current": np.abs(i).max(axis=0).tolist(),
+        "rms_voltage": np.sqrt(np.mean(u**2, axis=0)).tolist(),
+        "electrical_energy_J": energy.tolist(),
         "integrator": {
             "name": res.integrator,
             "rtol": sim.rtol,

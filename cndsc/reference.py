@@ -11,10 +11,12 @@ __all__ = ["build_reference"]
 
 
 def build_reference(ref: Reference) -> ca.Function:
-    """t -> (q_ref, qdot_ref), each of length n."""
+    """t -> (q_ref, qdot_ref, qddot_ref, qdddot_ref), each of length n."""
     t = ca.SX.sym("t")
     A, f = np.asarray(ref.amplitude), np.asarray(ref.frequency)
     w = 2 * np.pi * f
+    s, c = ca.sin(w * t), ca.cos(w * t)
     return ca.Function(
-        "reference", [t], [A * ca.sin(w * t), A * w * ca.cos(w * t)], ["t"], ["q_ref", "qdot_ref"]
+        "reference", [t], [A * s, A * w * c, -A * w**2 * s, -A * w**3 * c], ["t"],
+        ["q_ref", "qdot_ref", "qddot_ref", "qdddot_ref"],
     )

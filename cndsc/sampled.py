@@ -119,7 +119,7 @@ class _PlantStepper:
         tau, x, p = ca.SX.sym("tau"), ca.SX.sym("x", 4 * n), ca.SX.sym("p", 1 + n)
         dae = {"t": tau, "x": x, "p": p, "ode": plant(p[0] + tau, x, p[1:])[0]}
         opts = dict(abstol=sim.atol, reltol=sim.rtol, max_num_steps=sim.max_steps,
-                    linear_solver=sim.linear_solver, disable_internal_warnings=True,
+                    linear_solver=sim.linear_solver, disable_internal_warnings=True, show_eval_warnings=False,
                     linear_multistep_method=sim.cvodes_method, nonlinear_solver_iteration=sim.nonlinear_iteration)
         self.F = ca.integrator("plant_sample", "cvodes", dae, 0.0, [self.ts], opts)
         self.buf, self.evaluate = self.F.buffer()

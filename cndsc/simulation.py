@@ -94,7 +94,7 @@ def _casadi_stepper(cl: ClosedLoop, cfg: Config, solver: str, dt: float, chunk: 
     x = sym.sym("x", cl.layout.size)
     sim = cfg.simulation
     opts = dict(abstol=sim.atol, reltol=sim.rtol, max_num_steps=sim.max_steps,
-                linear_solver=sim.linear_solver, disable_internal_warnings=True)
+                linear_solver=sim.linear_solver, disable_internal_warnings=True, show_eval_warnings=False)
     if solver == "cvodes":
         opts.update(linear_multistep_method=sim.cvodes_method,
                     nonlinear_solver_iteration=sim.nonlinear_iteration)

@@ -53,8 +53,10 @@ def test_out_folder_that_is_a_file_is_refused(tmp_path):
 def test_presets_and_config_commands():
     p = run("presets")
     assert p.returncode == 0
-    names = [line.split()[0] for line in p.stdout.splitlines()]
-    assert names == ["case1", "case1-literal"]
+    rows = [line.split(None, 1) for line in p.stdout.splitlines()]
+    names = [r[0] for r in rows]
+    assert names[:2] == ["case1", "case1-literal"] and names == sorted(names)
+    assert all(len(r) == 2 and r[1].strip() for r in rows)  # every preset says what it is
     p = run("config", "--preset", "case1-literal", "--set", "controller.beta=[50,50]")
     assert p.returncode == 0
     cfg = from_dict(tomllib.loads(p.stdout))

@@ -49,7 +49,7 @@ def test_compiled_rhs_matches_casadi_and_numpy_at_10k_states(case1):
 
 
 @settings(max_examples=200, deadline=None)
-@given(x=arrays(np.float64, 128, elements=st.floats(-50, 50)), t=st.floats(0, 20))
+@given(x=arrays(np.float64, 130, elements=st.floats(-50, 50)), t=st.floats(0, 20))
 def test_compiled_rhs_matches_casadi_hypothesis(case1, x, t):
     _, cl, model = case1
     want = np.asarray(cl.rhs(t, x)).ravel()
@@ -61,7 +61,7 @@ def test_loader_checks_sizes_and_status(case1):
     _, cl, model = case1
     with pytest.raises(Exception, match="expected 2 inputs"):
         model.rhs(0.0)
-    with pytest.raises(Exception, match="input 1 has 3 values, expected 128"):
+    with pytest.raises(Exception, match="input 1 has 3 values, expected 130"):
         model.rhs(0.0, np.zeros(3))
     with pytest.raises(Exception, match="sizes in C"):  # the wrong reference Function
         CFunction(model._lib, "cndsc_rhs", ca.Function("f", [ca.SX.sym("t"), ca.SX.sym("x", 3)],

@@ -73,7 +73,7 @@ def _draw_states(layout, rng, m):
     scale = dict(
         q=0.5, qdot=0.5, current=20.0, zeta=0.5,
         x2c=0.5, x3c=20.0, z1=0.5, z2=0.5, z3=5.0, x2hat=0.5, x3hat=20.0,
-        mu1=1.0, mu2=1.0, zhat=0.5, W1=0.1, W2=0.1,
+        mu1=1.0, mu2=1.0, zhat=0.5, xi=0.1, W1=0.1, W2=0.1,
     )
     X = np.zeros((m, layout.size))
     for name in layout.names:

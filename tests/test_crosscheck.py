@@ -21,6 +21,17 @@ CONFIGS = {
     # exponent spread too wide for the RBF recurrence: the per-node branch of rbf_basis
     "narrow-rbf": ["controller.rbf.nodes=9", "controller.rbf.width=2.0"],
     "voltage-limit": ["plant.motor.voltage_limit=30.0"],
+    # the baselines of docs/baselines.md
+    "nn-dsc": ["controller.kind='nn-dsc'"],
+    "dsc": ["controller.kind='dsc'"],
+    "backstepping": ["controller.kind='backstepping'"],
+    "backstepping-smoothed-mismatch": ["controller.kind='backstepping'", "simulation.smoothing=1e-2",
+                                       "controller.nominal.links.mass=[10.0, 4.0]",
+                                       "controller.nominal.dead_zone.slope_right=[1.2, 1.8]"],
+    "backstepping-no-inverse": ["controller.kind='backstepping'", "controller.dead_zone_inverse=false"],
+    "pd-gravity": ["controller.kind='pd-gravity'"],
+    "pd-gravity-no-inverse": ["controller.kind='pd-gravity'", "controller.dead_zone_inverse=false",
+                              "controller.pd.kp=[1000.0, 300.0]"],
     "wide-rbf": ["controller.rbf.nodes=100", "controller.rbf.center_range=[-30.0, 30.0]"],
 }
 

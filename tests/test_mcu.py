@@ -43,7 +43,7 @@ def test_codegen_writes_the_documented_files(ctrl_dir):
     names = {p.name for p in ctrl_dir.iterdir()}
     assert {"cndsc_ctrl.c", "cndsc_ctrl.h", "Makefile", "README.md", "replay.bin"} <= names
     h = (ctrl_dir / "cndsc_ctrl.h").read_text()
-    assert "typedef float cndsc_real;" in h and "#define CNDSC_CTRL_NX 120" in h
+    assert "typedef float cndsc_real;" in h and "#define CNDSC_CTRL_NX 122" in h
     assert "k = [15.0, 25.0, 20.0]" in h  # the baked-in gains are listed
     c = (ctrl_dir / "cndsc_ctrl.c").read_text()
     assert not re.search(r"\bmalloc|\bcalloc|\bprintf|\bfopen", c)

@@ -32,12 +32,12 @@ def test_discrete_step_is_the_continuous_controller_advanced_by_ts(method):
     ys, xcs = random_inputs(rng, 50, controller_state_size(cfg))
     for y, xc in zip(ys, xcs):
         u, xn = (np.asarray(v).ravel() for v in step(*y, xc))
-        out = ctrl(*y, xc)
+        out = ctrl(*y, xc, 0, 0)
         k1 = np.asarray(out[1]).ravel()
         if method == "euler":
             want = xc + TS * k1
         else:
-            k2 = np.asarray(ctrl(*y, xc + TS * k1)[1]).ravel()
+            k2 = np.asarray(ctrl(*y, xc + TS * k1, 0, 0)[1]).ravel()
             want = xc + TS / 2 * (k1 + k2)
         assert np.allclose(u, np.asarray(out[0]).ravel(), rtol=1e-14, atol=0)
         assert np.max(np.abs(xn - want) / (np.abs(xc) + TS * np.abs(k1) + 1e-300)) < 1e-14
