@@ -72,6 +72,16 @@ def _parser() -> argparse.ArgumentParser:
     _add_config_args(cx)
     cx.add_argument("--steps", type=int, default=5, help="longest strict-feedback chain (default 5)")
 
+    sw = sub.add_parser("sweep", help="Monte Carlo over the [sweep] distributions, on dask.distributed")
+    _add_config_args(sw)
+    sw.add_argument("--runs", type=int, required=True, help="number of parameter samples")
+    sw.add_argument("--seed", type=int, default=0, help="run k draws from default_rng([seed, k])")
+    grp = sw.add_mutually_exclusive_group()
+    grp.add_argument("--workers", type=int, default=2, help="local worker processes (default 2; 1 = serial)")
+    grp.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    sw.add_argument("--t-final", type=float, metavar="T", help="simulated time [s]")
+    sw.add_argument("--out", metavar="DIR", required=True, help="output folder (rerun to resume)")
+
     sub.add_parser("presets", help="list the shipped presets")
 
     cfg = sub.add_parser("config", help="print the resolved configuration as TOML")
@@ -128,18 +138,23 @@ def _cmd_simulate(args) -> int:
         res = simulate(cfg)
     metrics = compute_metrics(res, cfg)
     metrics["preset"] = name
+    from .lyapunov import boundedness, lyapunov
+
+    lyap = lyapunov(res, cfg)
+    metrics["lyapunov"] = boundedness(res.t, lyap["V"], res.success)
     arrays = {"t": res.t, "x": res.x}
     arrays.update({s: res[s] for s in ("q", "qdot", "current", "zeta")})
     arrays.update({s: res.signals[s] for s in res.signals})
     for s in res.layout.names[4:]:  # controller states by name
         arrays[s] = res[s]
+    arrays.update({f"lyapunov_{k}": v for k, v in lyap.items()})
     save_npz(out / "results.npz", **arrays)
     save_json(out / "metrics.json", metrics)
     atomic_write_text(out / "config.toml", to_toml(cfg))
     if not args.no_plot and len(res.t) > 1:
         from .plots import write_figures
 
-        write_figures(res, out)
+        write_figures(res, out, lyap)
     _print_summary(metrics, out)
     if not res.success:
         print(f"cndsc: integration failed: {res.message}", file=sys.stderr)
@@ -227,6 +242,29 @@ def _cmd_compare(args) -> int:
     return EXIT_OK
 
 
+def _cmd_sweep(args) -> int:
+    from .sweep import sweep
+
+    if args.runs < 1:
+        raise ConfigError(f"--runs: expected a positive number, got {args.runs}")
+    if args.workers < 1:
+        raise ConfigError(f"--workers: expected a positive number, got {args.workers}")
+    if args.seed < 0:
+        raise ConfigError(f"--seed: expected a number >= 0, got {args.seed}")
+    cfg = _resolve(args)  # validates the preset, the file and the --set values
+    sets = list(args.sets) + ([f"simulation.t_final={args.t_final!r}"] if args.t_final is not None else [])
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    rows = sweep(args.preset, args.config, sets, args.runs, args.seed, out, args.workers, args.scheduler)
+    from .io import atomic_write_text
+
+    atomic_write_text(out / "config.toml", to_toml(cfg))
+    sys.stdout.write((out / "summary.md").read_text())
+    print(f"{len(rows)} rows in {out / 'results.csv'}")
+    return EXIT_OK
+
+
 def _cmd_complexity(args) -> int:
     from .complexity import report
 
@@ -248,7 +286,7 @@ def _print_summary(m: dict, out: Path) -> None:
 
 
 COMMANDS = {"simulate": _cmd_simulate, "codegen": _cmd_codegen, "compare": _cmd_compare,
-            "complexity": _cmd_complexity,
+            "complexity": _cmd_complexity, "sweep": _cmd_sweep,
             "presets": _cmd_presets, "config": _cmd_config}
 
 
@@ -265,6 +303,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("cndsc: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `cndsc compare ... | head`: the reader left, not an error
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":

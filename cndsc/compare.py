@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .config import CONTROLLER_KINDS, Config, ConfigError, to_dict
 from .io import atomic_write_bytes, atomic_write_text, save_json
+from .lyapunov import boundedness, lyapunov
 from .metrics import compute_metrics
 from .simulation import simulate
 
@@ -45,6 +46,7 @@ def compare(cfg: Config, kinds: list[str], out: Path, plot: bool = True) -> dict
         c = with_kind(cfg, kind)
         res = simulate(c)
         m = compute_metrics(res, c)
+        m["lyapunov"] = boundedness(res.t, lyapunov(res, c)["V"], res.success)
         results[kind] = m
         runs[kind] = res
     doc = {"controllers": results, "config": to_dict(cfg)}
@@ -56,12 +58,14 @@ def compare(cfg: Config, kinds: list[str], out: Path, plot: bool = True) -> dict
 
 
 def markdown_table(results: dict[str, dict]) -> str:
-    head = "| controller | joint | " + " | ".join(label for _, label, _ in COLUMNS) + " | completed |"
-    lines = [head, "|" + "---|" * (len(COLUMNS) + 3)]
+    head = "| controller | joint | " + " | ".join(label for _, label, _ in COLUMNS) + " | completed | V (48) bounded |"
+    lines = [head, "|" + "---|" * (len(COLUMNS) + 4)]
     for kind, m in results.items():
+        bounded = "yes" if m.get("lyapunov", {}).get("bounded") else "no"
         for j in range(len(m["rms_error_last_period"])):
             cells = [fmt.format(m[key][j]) for key, _, fmt in COLUMNS]
-            lines.append(f"| {kind} | {j + 1} | " + " | ".join(cells) + f" | {'yes' if m['success'] else 'no'} |")
+            lines.append(f"| {kind} | {j + 1} | " + " | ".join(cells) +
+                         f" | {'yes' if m['success'] else 'no'} | {bounded} |")
     return "\n".join(lines) + "\n"
 
 

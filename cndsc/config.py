@@ -353,6 +353,9 @@ def from_dict(data: dict) -> Config:
     if not isinstance(data, dict):
         raise ConfigError(f"config: expected a table, got {data!r}")
     data = copy.deepcopy(data)
+    # [sweep] declares distributions for `cndsc sweep` (cndsc.sweep validates it); it
+    # is not part of one run's configuration
+    data.pop("sweep", None)
     # n comes from the plant's masses; check that key first so lengths make sense.
     plant = data.get("plant", {})
     links = plant.get("links", {}) if isinstance(plant, dict) else {}

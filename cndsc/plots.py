@@ -23,6 +23,7 @@ FIGURES = {
     "tracking_error.png": "Fig. 5: tracking error q - q_d",
     "voltage.png": "motor voltage u",
     "current.png": "motor current i and filtered command x3c",
+    "lyapunov.png": "the Lyapunov function (48) and its parts (cndsc.lyapunov)",
 }
 
 
@@ -66,8 +67,8 @@ def _save(fig, path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def write_figures(res: SimulationResult, out: Path) -> list[Path]:
-    """Write the five PNGs of FIGURES into ``out``; returns their paths."""
+def write_figures(res: SimulationResult, out: Path, lyap: dict | None = None) -> list[Path]:
+    """Write the PNGs of FIGURES into ``out`` (the Lyapunov one if ``lyap`` is given)."""
     partial = not res.success
     e = res["q"] - res["q_ref"]
     specs = {
@@ -88,4 +89,18 @@ def write_figures(res: SimulationResult, out: Path) -> list[Path]:
             _zoom_past_transient(fig, res.t, e)
         _save(fig, out / name)
         paths.append(out / name)
+    if lyap is not None:
+        fig, ax = plt.subplots(figsize=(8, 3.4))
+        for key, style in (("V", "k-"), ("tracking", "C0-"), ("weights", "C1-"), ("offsets", "C2-"),
+                           ("prediction", "C3-")):
+            ax.semilogy(res.t, np.maximum(lyap[key], 1e-12), style, lw=1.2 if key == "V" else 0.9, label=key)
+        ax.set_xlabel("time t [s]")
+        ax.set_ylabel("V and its parts")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=5, fontsize=8, frameon=False)
+        fig.suptitle("Lyapunov function (48), W* = 0, mu* = 0" + ("  (PARTIAL)" if partial else ""),
+                     x=0.02, ha="left", fontsize=11)
+        fig.tight_layout()
+        _save(fig, out / "lyapunov.png")
+        paths.append(out / "lyapunov.png")
     return paths

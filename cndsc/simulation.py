@@ -9,7 +9,10 @@ failure keeps everything computed before it.
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import time
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -241,11 +244,27 @@ class Prepared:
     setup_s: float
 
 
+@functools.cache
+def single_threaded_lapack() -> bool:
+    """Run CasADi's bundled OpenBLAS (behind the lapacklu/lapackqr solvers) on one
+    thread. A 130 x 130 LU gains nothing from threads, and the thread count changes
+    the last digits of the factorisation: without this, the same run gives different
+    results in a process with 2 threads and in a Dask worker limited to 1 (~1e-8)."""
+    lib = Path(ca.__file__).resolve().parent / "libcasadi-tp-openblas.so.0"
+    if not lib.exists():
+        return False
+    blas = ctypes.CDLL(str(lib))
+    blas.openblas_set_num_threads.argtypes = [ctypes.c_int]
+    blas.openblas_set_num_threads(1)
+    return True
+
+
 def prepare(cfg: Config, closed_loop: ClosedLoop | None = None) -> Prepared:
     """Build the closed loop (unless given) and the integrator of ``cfg``.
 
     Raises BuildError for the compiled integrators when no library can be built."""
     tic = time.perf_counter()
+    single_threaded_lapack()
     sim = cfg.simulation
     cl = closed_loop if closed_loop is not None else build_closed_loop(cfg)
     dt = 1.0 / sim.output_rate
