@@ -225,8 +225,10 @@ def _cmd_compare(args) -> int:
 
     cfg = _resolve(args)
     kinds = parse_controllers(args.controllers)
-    if cfg.simulation.controller != "continuous":
-        raise ConfigError("simulation.controller: compare runs the continuous laws; set it to 'continuous'")
+    if cfg.simulation.controller == "sampled":
+        from .sampled import samples_per_output
+
+        samples_per_output(cfg)
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -234,7 +236,7 @@ def _cmd_compare(args) -> int:
         raise ConfigError(f"--out {out}: cannot create the folder: {exc.strerror}") from None
     doc = compare(cfg, kinds, out, plot=not args.no_plot)
     sys.stdout.write((out / "compare.md").read_text())
-    failed = [k for k, m in doc["controllers"].items() if not m["success"]]
+    failed = [k for k, m in doc["controllers"].items() if "skipped" not in m and not m["success"]]
     if failed:
         print(f"cndsc: integration failed for {', '.join(failed)} (partial results in compare.json)",
               file=sys.stderr)

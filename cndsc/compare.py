@@ -42,9 +42,18 @@ def with_kind(cfg: Config, kind: str) -> Config:
 def compare(cfg: Config, kinds: list[str], out: Path, plot: bool = True) -> dict:
     """Run every kind, write compare.json, compare.md and the overlaid figures."""
     results, runs = {}, {}
+    sampled = cfg.simulation.controller == "sampled"
     for kind in kinds:
         c = with_kind(cfg, kind)
-        res = simulate(c)
+        if sampled and kind == "backstepping":  # the drive step takes no reference derivatives
+            results[kind] = {"skipped": "backstepping has no sampled (drive) step"}
+            continue
+        if sampled:
+            from .sampled import simulate_sampled
+
+            res = simulate_sampled(c)
+        else:
+            res = simulate(c)
         m = compute_metrics(res, c)
         m["lyapunov"] = boundedness(res.t, lyapunov(res, c)["V"], res.success)
         results[kind] = m
@@ -61,6 +70,9 @@ def markdown_table(results: dict[str, dict]) -> str:
     head = "| controller | joint | " + " | ".join(label for _, label, _ in COLUMNS) + " | completed | V (48) bounded |"
     lines = [head, "|" + "---|" * (len(COLUMNS) + 4)]
     for kind, m in results.items():
+        if "skipped" in m:
+            lines.append(f"| {kind} | — | " + " | ".join("n/a" for _ in COLUMNS) + f" | {m['skipped']} | — |")
+            continue
         bounded = "yes" if m.get("lyapunov", {}).get("bounded") else "no"
         for j in range(len(m["rms_error_last_period"])):
             cells = [fmt.format(m[key][j]) for key, _, fmt in COLUMNS]

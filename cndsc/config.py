@@ -90,6 +90,8 @@ class Simulation:
     controller: str = _f("continuous", kind="str", choices=("continuous", "sampled"),
                          doc="continuous closed loop, or the generated discrete step at [sampled]")
     smoothing: float = _f(0.0, "nonneg", doc="width of sgn/|.|/dead-zone smoothing; 0 = exact")
+    divergence_limit: float = _f(100.0, "nonneg",
+                                 doc="stop when |q - q_d| exceeds this [rad] (the loop has diverged); 0 = never")
 
 
 @dataclass(frozen=True)

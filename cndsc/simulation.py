@@ -291,6 +291,11 @@ def evaluate_signals(cl: ClosedLoop, t: np.ndarray, x: np.ndarray) -> dict[str, 
     return sig
 
 
+def _q_ref(cfg: Config, t: np.ndarray) -> np.ndarray:
+    A, f = np.asarray(cfg.reference.amplitude), np.asarray(cfg.reference.frequency)
+    return A * np.sin(2 * np.pi * f * t[:, None])
+
+
 def simulate(
     cfg: Config,
     closed_loop: ClosedLoop | None = None,
@@ -346,6 +351,12 @@ def simulate(
             _add_stats(stats, st)
             done += k
             wall_integrate += time.perf_counter() - tic
+            if sim.divergence_limit > 0:
+                err = np.abs(Xk[:, : cl.layout.n] - _q_ref(cfg, t[done - k + 1 : done + 1]))
+                if err.max() > sim.divergence_limit:
+                    ok, message = False, (f"diverged: |q - q_d| exceeded simulation.divergence_limit = "
+                                          f"{sim.divergence_limit:g} rad by t = {t[done]:.6g} s")
+                    break
             bar.update(float(t[done] - bar.n))
     finally:
         bar.close()

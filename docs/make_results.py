@@ -1,0 +1,74 @@
+"""Regenerate the tables of docs/results.md (prints Markdown; copies the sweep histograms).
+
+    python docs/make_results.py                # everything: ~15 minutes on 2 cores
+    python docs/make_results.py --runs 20      # a shorter Monte Carlo
+
+Every table is of the SPEC.md gains (preset case1) over 10 s, with the five control
+laws of docs/baselines.md, as `cndsc compare` and `cndsc sweep` compute them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+PRESETS = ("case1", "case1-literal", "mass-plus30", "mass-minus30", "friction-unknown", "motor-rl-plus20",
+           "motor-rl-minus20", "disturbance", "sensor-noise")
+
+
+def cndsc(*args: str) -> None:
+    subprocess.run([sys.executable, "-m", "cndsc", *args], check=False, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
+
+
+def preset_table(preset: str, tmp: Path) -> str:
+    out = tmp / preset
+    cndsc("compare", "--preset", preset, "--out", str(out), "--no-plot")
+    doc = json.loads((out / "compare.json").read_text())
+    lines = [f"`cndsc compare --preset {preset} --out DIR`", "",
+             "| controller | RMS e, last period [mrad] (joint 1, 2) | max abs e [mrad] | max abs u [V] "
+             "| energy [kJ] | completed | V (48) bounded |", "|---|---|---|---|---|---|---|"]
+    for kind, m in doc["controllers"].items():
+        if "skipped" in m:
+            lines.append(f"| {kind} | n/a ({m['skipped']}) | | | | | |")
+            continue
+        rms, emax = m["rms_error_last_period"], m["max_abs_error"]
+        ok = m["success"]
+        cell = (lambda v: f"{v[0] * 1e3:.3g}, {v[1] * 1e3:.3g}") if ok else (lambda v: "—")
+        lines.append(f"| {kind} | {cell(rms)} | {cell(emax)} | "
+                     f"{max(m['max_abs_voltage']):.4g} | {sum(m['electrical_energy_J']) / 1e3:.3g} | "
+                     f"{'yes' if ok else 'no: ' + m['message'][:60]} | "
+                     f"{'yes' if m['lyapunov']['bounded'] else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=200)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        for preset in PRESETS:
+            print(f"### {preset}\n")
+            print(preset_table(preset, tmp))
+        out = tmp / "sweep"
+        cndsc("sweep", "--preset", "case1", "--runs", str(args.runs), "--seed", "0", "--workers", "2",
+              "--out", str(out))
+        print(f"### Monte Carlo, {args.runs} plants\n")
+        print(f"`cndsc sweep --preset case1 --runs {args.runs} --seed 0 --workers 2 --out DIR`\n")
+        print((out / "summary.md").read_text())
+        (HERE / "figures").mkdir(exist_ok=True)
+        shutil.copy(out / "histograms.png", HERE / "figures" / "sweep_histograms.png")
+    print("### Complexity\n\n`cndsc complexity`\n")
+    print(subprocess.run([sys.executable, "-m", "cndsc", "complexity"], capture_output=True, text=True,
+                         check=True).stdout)
+
+
+if __name__ == "__main__":
+    main()
