@@ -1,4 +1,4 @@
-"""Command line: ``cndsc simulate | presets | config``.
+"""Command line: ``cndsc simulate | codegen | compare | complexity | sweep | presets | config``.
 
 Exit codes: 0 success, 1 failed integration (partial results kept), 2 bad input.
 User errors print one line naming the key, value or file; never a traceback.

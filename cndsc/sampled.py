@@ -22,7 +22,7 @@ from .io import atomic_write_bytes
 from .mcu import controller_sources
 from .plant import build_plant
 from .reference import build_reference
-from .simulation import SimulationResult, evaluate_signals, output_grid
+from .simulation import SimulationResult, evaluate_signals, output_grid, single_threaded_lapack
 
 __all__ = ["HostController", "build_host_controller", "simulate_sampled", "samples_per_output",
            "write_replay", "REPLAY_MAGIC"]
@@ -114,6 +114,7 @@ class _PlantStepper:
     ts: float
 
     def __post_init__(self):
+        single_threaded_lapack()
         sim, n = self.cfg.simulation, self.cfg.n
         plant = build_plant(self.cfg.plant, sim.smoothing)
         tau, x, p = ca.SX.sym("tau"), ca.SX.sym("x", 4 * n), ca.SX.sym("p", 1 + n)

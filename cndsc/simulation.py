@@ -24,7 +24,7 @@ from .config import Config
 from .layout import StateLayout
 
 __all__ = ["SimulationResult", "IntegrationError", "Prepared", "prepare", "simulate", "INTEGRATOR_TABLE",
-           "output_grid", "evaluate_signals"]
+           "output_grid", "evaluate_signals", "single_threaded_lapack"]
 
 #: Simulated seconds per chunk, by integrator. CVODES and IDAS restart at every
 #: chunk (order 1, tiny first step) and each chunk length needs its own integrator

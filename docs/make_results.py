@@ -43,9 +43,17 @@ def preset_table(preset: str, tmp: Path) -> str:
         cell = (lambda v: f"{v[0] * 1e3:.3g}, {v[1] * 1e3:.3g}") if ok else (lambda v: "—")
         lines.append(f"| {kind} | {cell(rms)} | {cell(emax)} | "
                      f"{max(m['max_abs_voltage']):.4g} | {sum(m['electrical_energy_J']) / 1e3:.3g} | "
-                     f"{'yes' if ok else 'no: ' + m['message'][:60]} | "
+                     f"{'yes' if ok else 'no: ' + _reason(m['message'])} | "
                      f"{'yes' if m['lyapunov']['bounded'] else 'no'} |")
     return "\n".join(lines) + "\n"
+
+
+def _reason(message: str) -> str:
+    """The short reason of a failed run, safe inside a Markdown table."""
+    if message.startswith("diverged"):
+        return "diverged"
+    flag = [w for w in message.replace(":", " ").split() if w.startswith(("CV_", "IDA_"))]
+    return flag[0] if flag else message.split(":")[0].replace("|", "/")
 
 
 def main() -> None:
