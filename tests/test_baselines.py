@@ -141,3 +141,12 @@ def test_robustness_presets_load_and_say_what_they_change():
         cfg = load_config(name)
         assert check(cfg), name
         assert cfg.plant == base.plant or name in ("disturbance",)
+
+
+@pytest.mark.parametrize("kind", ["backstepping", "pd-gravity"])
+def test_baselines_run_compiled(kind, cc):
+    """The baselines go through the same C export: rk4-c agrees with CVODES."""
+    base = [f"controller.kind='{kind}'", "simulation.t_final=0.2"]
+    ref = simulate(load_config(sets=base), progress=False, signals=False)
+    rk4 = simulate(load_config(sets=base + ["simulation.integrator='rk4-c'"]), progress=False, signals=False)
+    assert rk4.success and np.abs(rk4["q"] - ref["q"]).max() < 5e-5
