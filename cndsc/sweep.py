@@ -8,6 +8,10 @@ The ``[sweep]`` table of a configuration declares the distributions::
     "plant.links.mass" = { dist = "uniform", low = [10.0, 3.0], high = [14.0, 4.2] }
     "plant.motor.resistance" = { dist = "normal", mean = 0.83, std = 0.04 }
 
+Runs use ``simulation.max_steps = 2000`` (CVODES steps per output interval) unless
+the configuration or ``--set`` says otherwise: a healthy case1 run takes about 2 per
+interval, and a diverging plant then fails in seconds instead of minutes.
+
 Run k draws its values from ``numpy.random.default_rng([seed, k])``, so every run is
 reproducible on its own, wherever and in whatever order it runs. Each finished run
 appends one row per controller to ``DIR/results.csv`` (one whole line per write,
@@ -107,6 +111,7 @@ def sample(spec: SweepSpec, seed: int, run: int) -> list[tuple[Param, np.ndarray
 
 
 COLUMNS = ("run", "controller", "success", "t_end", "message")
+SWEEP_MAX_STEPS = "simulation.max_steps=2000"
 
 
 def header(spec: SweepSpec, n: int) -> list[str]:
@@ -128,6 +133,7 @@ def run_one(preset: str | None, config_file, base_sets: list[str], spec: SweepSp
 
     drawn = sample(spec, seed, run)
     # the controller keeps the preset's nominal model while the plant varies
+    base_sets = [SWEEP_MAX_STEPS, *base_sets]
     sets = [*base_sets, *_pin_nominal(load_config(preset, config_file, base_sets)),
             *(_assignment(p, v) for p, v in drawn)]
     try:
