@@ -229,7 +229,7 @@ def _execute(preset, config_file, base_sets, spec, seed, todo, workers, schedule
         cluster = None
         if scheduler is None:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=40)
+                                   dashboard_address=":0", silence_logs=40)
             client = Client(cluster)
         else:
             client = Client(scheduler, timeout="30s")

@@ -57,7 +57,7 @@ def test_two_workers_equal_serial_bit_for_bit(sweep_file, tmp_path):
 def test_dask_scheduler_path(sweep_file, tmp_path):
     from dask.distributed import LocalCluster
 
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0",
                       silence_logs=40) as cluster:
         sweep(None, sweep_file, [], 2, 11, tmp_path / "remote", scheduler=cluster.scheduler_address,
               progress=False)
