@@ -167,8 +167,9 @@ def _pin_nominal(cfg) -> list[str]:
     return out
 
 
-def _read_done(path: Path) -> tuple[list[dict], set[int]]:
-    """Rows already written (a torn last line, from a kill, is dropped)."""
+def _read_done(path: Path, per_run: int) -> tuple[list[dict], set[int]]:
+    """Rows already written; a torn last line, and a run with fewer than ``per_run``
+    rows (both from a kill), are dropped."""
     if not path.exists():
         return [], set()
     text = path.read_text()
@@ -178,7 +179,8 @@ def _read_done(path: Path) -> tuple[list[dict], set[int]]:
     by_run: dict[int, int] = {}
     for r in rows:
         by_run[int(r["run"])] = by_run.get(int(r["run"]), 0) + 1
-    return rows, set(by_run)
+    done = {k for k, count in by_run.items() if count == per_run}
+    return [r for r in rows if int(r["run"]) in done], done
 
 
 def sweep(preset: str | None, config_file, base_sets: list[str], runs: int, seed: int, out: Path,
@@ -194,7 +196,7 @@ def sweep(preset: str | None, config_file, base_sets: list[str], runs: int, seed
     spec = parse_sweep(raw.get("sweep"), base_sets, preset, config_file)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "results.csv"
-    old, done = _read_done(path)
+    old, done = _read_done(path, len(spec.controllers))
     todo = [k for k in range(runs) if k not in done]
     cols = header(spec, load_config(preset, config_file, base_sets).n)
     if old and list(old[0]) != cols:
@@ -206,8 +208,7 @@ def sweep(preset: str | None, config_file, base_sets: list[str], runs: int, seed
         elif path.read_text() != _csv_text(cols, old):  # drop a torn line before appending
             _write_lines(path, [_csv_text(cols, old).rstrip("\n")], truncate=True)
         for row in _execute(preset, config_file, base_sets, spec, seed, todo, workers, scheduler, progress):
-            for r in row:
-                _write_lines(path, [_csv_line(cols, r)])
+            _write_lines(path, [_csv_line(cols, r) for r in row])  # a run's rows in one write
             new_rows += row
     rows = old + [{k: str(v) for k, v in r.items()} for r in new_rows]
     _summary(rows, spec, out)

@@ -101,3 +101,13 @@ def test_resume_after_a_kill_does_not_duplicate(sweep_file, tmp_path):
 def test_bad_sweep_tables_are_refused(table, words):
     with pytest.raises(ConfigError, match=words.replace("[", r"\[")):
         parse_sweep(table, [], "case1", None)
+
+
+def test_a_run_cut_short_by_a_kill_is_redone(sweep_file, tmp_path):
+    out = tmp_path / "cut"
+    sweep(None, sweep_file, [], 3, 11, out, workers=1, progress=False)
+    lines = (out / "results.csv").read_text().splitlines()
+    # as if killed after the first of run 2's two rows, mid-line
+    (out / "results.csv").write_text("\n".join(lines[:-1])[:-7])
+    sweep(None, sweep_file, [], 3, 11, out, workers=1, progress=False)
+    assert (out / "results.csv").read_text().splitlines() == lines
