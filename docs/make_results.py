@@ -1,6 +1,6 @@
 """Regenerate the tables of docs/results.md (prints Markdown; copies the sweep histograms).
 
-    python docs/make_results.py                # everything: ~15 minutes on 2 cores
+    python docs/make_results.py                # everything: ~40 minutes on 2 cores (the sweep)
     python docs/make_results.py --runs 20      # a shorter Monte Carlo
 
 Every table is of the SPEC.md gains (preset case1) over 10 s, with the five control
