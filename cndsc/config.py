@@ -231,7 +231,7 @@ class Config:
 
 
 def _check_value(key: str, meta: dict, value: Any, n: int) -> Any:
-    kind, length = meta["kind"], meta["len"]
+    length = meta["len"]
     if length is not None:
         want = n if length == "n" else length
         if not isinstance(value, list | tuple):

@@ -372,10 +372,9 @@ class NumpyClosedLoop:
         dM, dC, dG = _rigid_body_jvp(self.n_links, q, qdot, dq, dqdot)
         # friction estimate
         if self.use_friction:
-            Tf_hat = self.n_fric(qdot, zh, eps)[1]
             _, dTf = self.n_fric.jvp(qdot, zh, dqdot, dzh, eps)
         else:
-            Tf_hat = dTf = np.zeros(self.n)
+            dTf = np.zeros(self.n)
         # surfaces and the outer-loop term w
         s1 = q - q_ref
         ds1 = dq - dq_ref
@@ -387,8 +386,7 @@ class NumpyClosedLoop:
         ds2 = dev + k1 * ds1
         w = x2d_dot - s1 - k2 * s2
         dw = dx2d_dot - ds1 - k2 * ds2
-        # tau* and its tangent
-        tau = Tf_hat + Cn @ qdot + Gn + Mn @ w
+        # the tangent of tau* = T_f_hat + C_n qdot + G_n + M_n w
         dtau = dTf + dC @ qdot + Cn @ dqdot + dG + dM @ w + Mn @ dw
         if not self.use_dz_inverse:
             return dtau / ngkt

@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from cndsc.closed_loop import SIGNAL_NAMES, build_closed_loop
+from cndsc.closed_loop import build_closed_loop
 from cndsc.config import load_config
 from cndsc.plant import rigid_body
 

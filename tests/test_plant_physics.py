@@ -197,7 +197,7 @@ def test_energy_balance_integrated():
     cfg = load_config()
     p = cfg.plant
     plant = build_plant(p)
-    t, x, u = ca.SX.sym("t"), ca.SX.sym("x", 8), ca.SX.sym("u", 2)
+    t, x = ca.SX.sym("t"), ca.SX.sym("x", 8)
     # fixed open-loop voltage: a sine per joint (V)
     u_t = ca.vertcat(8.0 * ca.sin(2 * np.pi * 1.5 * t), -6.0 * ca.cos(2 * np.pi * 2.0 * t) + 2.0)
     o = plant(t=t, x=x, u=u_t)
