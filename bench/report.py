@@ -2,6 +2,7 @@
 
     python bench/report.py                  # everything (~3 minutes on 2 cores)
     python bench/report.py --json FILE      # format an earlier pytest-benchmark JSON
+    python bench/report.py --tune-gradient  # only the tuning-gradient table
 
 Every ratio is of two medians measured side by side in the same run, so a shared,
 noisy machine shifts both. The machine is stated with the tables. The op-count
@@ -24,8 +25,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run_benchmarks(out: Path) -> dict:
-    cmd = [sys.executable, "-m", "pytest", str(ROOT / "bench"), "-q", "-p", "no:cacheprovider",
+def run_benchmarks(out: Path, target: Path = ROOT / "bench") -> dict:
+    cmd = [sys.executable, "-m", "pytest", str(target), "-q", "-p", "no:cacheprovider",
            f"--benchmark-json={out}", "--benchmark-disable-gc", "--benchmark-sort=name"]
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
     return json.loads(out.read_text())
@@ -170,10 +171,33 @@ def report(data: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def tune_gradient_table(data: dict) -> str:
+    """The gradient of the tuning cost three ways (bench/test_tune_gradient.py)."""
+    m = medians(data)
+    rows = [("CVODES adjoint (used)", "test_cvodes_adjoint"), ("CVODES forward sensitivities", "test_cvodes_forward"),
+            ("RK4 rollout h = 1e-4, reverse mode (VM)", "test_rk4_rollout")]
+    if "test_cvodes_adjoint" not in m:
+        return ""
+    base = m["test_cvodes_adjoint"]["median"]
+    lines = ["| gradient of J, 1 s, 14 gains | time | × adjoint | relative error |", "|---|---|---|---|"]
+    for label, key in rows:
+        if key in m:
+            lines.append(f"| {label} | {fmt_time(m[key]['median'])} | {m[key]['median'] / base:.2f} | "
+                         f"{m[key]['rel_error']:.1e} |")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, help="format this pytest-benchmark JSON instead of running")
+    ap.add_argument("--tune-gradient", action="store_true",
+                    help="run only bench/test_tune_gradient.py and print its table (~1 minute)")
     args = ap.parse_args()
+    if args.tune_gradient:
+        out = ROOT / "build" / "bench-tune.json"
+        out.parent.mkdir(exist_ok=True)
+        sys.stdout.write(tune_gradient_table(run_benchmarks(out, ROOT / "bench" / "test_tune_gradient.py")))
+        return
     if args.json:
         data = json.loads(args.json.read_text())
     else:
@@ -181,6 +205,7 @@ def main() -> None:
         out.parent.mkdir(exist_ok=True)
         data = run_benchmarks(out)
     sys.stdout.write(report(data))
+    sys.stdout.write("\n" + tune_gradient_table(data))
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Command line: ``cndsc simulate | codegen | compare | complexity | sweep | presets | config``.
+"""Command line: ``cndsc simulate | codegen | compare | complexity | sweep | tune | presets | config``.
 
 Exit codes: 0 success, 1 failed integration (partial results kept), 2 bad input.
 User errors print one line naming the key, value or file; never a traceback.
@@ -81,6 +81,15 @@ def _parser() -> argparse.ArgumentParser:
     grp.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
     sw.add_argument("--t-final", type=float, metavar="T", help="simulated time [s]")
     sw.add_argument("--out", metavar="DIR", required=True, help="output folder (rerun to resume)")
+
+    tn = sub.add_parser("tune", help="tune the controller gains by gradient descent through the closed loop")
+    _add_config_args(tn)
+    tn.add_argument("--params", metavar="A,B,...",
+                    help="gains to tune (default: tune.params, or every gain the law uses)")
+    tn.add_argument("--train", type=int, default=4, help="training plants from [sweep] (default 4)")
+    tn.add_argument("--holdout", type=int, default=8, help="held-out plants for the report (default 8)")
+    tn.add_argument("--seed", type=int, default=0, help="plant draws: default_rng([seed, 1|2, j])")
+    tn.add_argument("--out", metavar="DIR", required=True, help="output folder: tuned.toml, report.md, tune.json")
 
     sub.add_parser("presets", help="list the shipped presets")
 
@@ -267,6 +276,21 @@ def _cmd_sweep(args) -> int:
     return EXIT_OK
 
 
+def _cmd_tune(args) -> int:
+    from .tune import run
+
+    for flag, low in (("train", 1), ("holdout", 0), ("seed", 0)):
+        if getattr(args, flag) < low:
+            raise ConfigError(f"--{flag}: expected a number >= {low}, got {getattr(args, flag)}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    doc = run(args.preset, args.config, list(args.sets), args.params, args.train, args.holdout, args.seed, out)
+    sys.stdout.write((out / "report.md").read_text())
+    print(f"wrote {out / 'tuned.toml'} (use it with --config), {out / 'report.md'}, {out / 'tune.json'}")
+    return EXIT_OK if doc["cost_tuned"] == doc["cost_tuned"] else EXIT_FAILED
+
+
 def _cmd_complexity(args) -> int:
     from .complexity import report
 
@@ -288,7 +312,7 @@ def _print_summary(m: dict, out: Path) -> None:
 
 
 COMMANDS = {"simulate": _cmd_simulate, "codegen": _cmd_codegen, "compare": _cmd_compare,
-            "complexity": _cmd_complexity, "sweep": _cmd_sweep,
+            "complexity": _cmd_complexity, "sweep": _cmd_sweep, "tune": _cmd_tune,
             "presets": _cmd_presets, "config": _cmd_config}
 
 

@@ -17,7 +17,7 @@ from .layout import StateLayout
 from .plant import build_plant
 from .reference import build_reference
 
-__all__ = ["ClosedLoop", "build_closed_loop", "SIGNAL_NAMES"]
+__all__ = ["ClosedLoop", "build_closed_loop", "ParametricLoop", "build_parametric_loop", "SIGNAL_NAMES"]
 
 #: outputs of ClosedLoop.signals, in order
 SIGNAL_NAMES = (
@@ -50,27 +50,41 @@ class ClosedLoop:
         return np.asarray(self.x0()["x0"]).ravel()
 
 
-def build_closed_loop(cfg: Config) -> ClosedLoop:
+def _assemble(cfg: Config, gains: dict[str, ca.SX] | None = None):
+    """The closed-loop expressions in symbols t, x (and the gain symbols, if any)."""
     n, N = cfg.n, cfg.controller.rbf.nodes
     layout = StateLayout(n, N)
     plant = build_plant(cfg.plant, cfg.simulation.smoothing)
-    ctrl = build_controller(cfg)
+    ctrl = build_controller(cfg, gains)
     ref = build_reference(cfg.reference)
 
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", layout.size)
-    a = ca.SX.sym("a", n)
     xp, xc = x[: layout.plant_size], x[layout.plant_size :]
     q, qd, i = xp[0:n], xp[n : 2 * n], xp[2 * n : 3 * n]
     qr, qdr, qddr, qdddr = ref(t)
     c = ctrl(q=q, qdot=qd, current=i, q_ref=qr, qdot_ref=qdr, xc=xc, qddot_ref=qddr, qdddot_ref=qdddr)
-    u = c["voltage"]
-    p = plant(t=t, x=xp, u=u)
+    p = plant(t=t, x=xp, u=c["voltage"])
     # plant and nominal model share cos q2, sin q2, ...: merge common subexpressions
     xdot = ca.cse(ca.vertcat(p["xdot"], c["xc_dot"]))
+
+    x0p = np.zeros(layout.plant_size)  # SPEC.md: plant starts at rest
+    qr0, qdr0 = ref(0.0)[:2]
+    # symbolic arguments: with gain symbols free, xc(0) is an expression in them
+    init_args = [ca.SX(v) for v in (x0p[0:n], x0p[n : 2 * n], x0p[2 * n : 3 * n], qr0, qdr0)]
+    x0 = ca.vertcat(x0p, build_controller_init(cfg, ctrl, gains)(*init_args))
+    return layout, (plant, ctrl, ref), t, x, xdot, c, p, (qr, qdr), x0
+
+
+def build_closed_loop(cfg: Config) -> ClosedLoop:
+    n = cfg.n
+    layout, (plant, ctrl, ref), t, x, xdot, c, p, (qr, qdr), x0 = _assemble(cfg)
+    xp = x[: layout.plant_size]
+    qd, i = xp[n : 2 * n], xp[2 * n : 3 * n]
     rhs = ca.Function("closed_loop", [t, x], [xdot], ["t", "x"], ["xdot"])
 
     # IDAS: qdot' = a, with 0 = M(q) a - tau_net as the algebraic equation.
+    a = ca.SX.sym("a", n)
     ode = ca.vertcat(qd, a, xdot[2 * n :])
     alg = ca.mtimes(p["M"], a) - p["tau_net"]
     ode, alg = ca.cse([ode, alg])
@@ -82,20 +96,50 @@ def build_closed_loop(cfg: Config) -> ClosedLoop:
     # T_d: what qddot holds beyond b2 i - f2 - g_n T_f_hat (SPEC.md identities)
     T_d = p["qddot"] - (ca.mtimes(b2, i) - c["f2"] - ca.mtimes(b2, c["friction_hat"]) / nk_n)
     values = dict(
-        q_ref=qr, qdot_ref=qdr, voltage=u, torque_command=nk * i, torque=p["torque"],
+        q_ref=qr, qdot_ref=qdr, voltage=c["voltage"], torque_command=nk * i, torque=p["torque"],
         friction=p["friction"], qddot=p["qddot"], T_d=T_d,
     )
     values.update({s: c[s] for s in SIGNALS})
     signals = ca.Function(
         "closed_loop_signals", [t, x], [values[s] for s in SIGNAL_NAMES], ["t", "x"], list(SIGNAL_NAMES)
     )
-
-    t0 = 0.0
-    x0p = np.zeros(layout.plant_size)  # SPEC.md: plant starts at rest
-    qr0, qdr0 = ref(t0)[:2]
-    xc0 = build_controller_init(cfg, ctrl)(x0p[0:n], x0p[n : 2 * n], x0p[2 * n : 3 * n], qr0, qdr0)
-    x0 = ca.Function("initial_state", [], [ca.vertcat(x0p, xc0)], [], ["x0"])
+    x0 = ca.Function("initial_state", [], [x0], [], ["x0"])
 
     for f in (rhs, dae, signals, x0):
         assert not f.has_free(), f.name()
     return ClosedLoop(layout, rhs, dae, signals, x0, plant, ctrl, ref)
+
+
+@dataclass(frozen=True)
+class ParametricLoop:
+    """The closed loop with some controller gains as a parameter vector p (cndsc.tune).
+
+    rhs   (t, x, p) -> xdot          as ClosedLoop.rhs, with the gains from p
+    x0    (p) -> x0                  x3c(0) and x2c(0) depend on the gains
+    stage (t, x, p) -> (error, voltage)   q - q_d and u, for the tuning cost
+    names                            (gain name, element) for each entry of p
+    """
+
+    layout: StateLayout
+    rhs: ca.Function
+    x0: ca.Function
+    stage: ca.Function
+    names: tuple[tuple[str, int], ...]
+
+
+def build_parametric_loop(cfg: Config, gain_names: tuple[str, ...]) -> ParametricLoop:
+    """Gains named in ``gain_names`` (entries of controller.GAIN_NAMES) become p, in
+    order, each with all its elements."""
+    sizes = {g: len(getattr(cfg.controller, g)) if isinstance(getattr(cfg.controller, g), tuple) else 1
+             for g in gain_names}
+    syms = {g: ca.SX.sym(g, sizes[g]) for g in gain_names}
+    p = ca.vertcat(*(syms[g] for g in gain_names))
+    layout, _, t, x, xdot, c, _, (qr, _), x0 = _assemble(cfg, syms)
+    n = cfg.n
+    rhs = ca.Function("closed_loop_p", [t, x, p], [xdot], ["t", "x", "p"], ["xdot"])
+    x0f = ca.Function("initial_state_p", [p], [x0], ["p"], ["x0"])
+    stage = ca.Function("stage", [t, x, p], [x[0:n] - qr, c["voltage"]], ["t", "x", "p"], ["error", "voltage"])
+    for f in (rhs, x0f, stage):
+        assert not f.has_free(), f.name()
+    names = tuple((g, j) for g in gain_names for j in range(sizes[g]))
+    return ParametricLoop(layout, rhs, x0f, stage, names)

@@ -42,6 +42,7 @@ __all__ = [
     "preset_names",
     "preset_description",
     "load_config",
+    "load_raw",
     "parse_set",
     "to_toml",
     "from_dict",
@@ -355,9 +356,11 @@ def from_dict(data: dict) -> Config:
     if not isinstance(data, dict):
         raise ConfigError(f"config: expected a table, got {data!r}")
     data = copy.deepcopy(data)
-    # [sweep] declares distributions for `cndsc sweep` (cndsc.sweep validates it); it
-    # is not part of one run's configuration
+    # [sweep] declares distributions for `cndsc sweep`, [tune] the settings of
+    # `cndsc tune` (cndsc.sweep and cndsc.tune validate them); neither is part of one
+    # run's configuration
     data.pop("sweep", None)
+    data.pop("tune", None)
     # n comes from the plant's masses; check that key first so lengths make sense.
     plant = data.get("plant", {})
     links = plant.get("links", {}) if isinstance(plant, dict) else {}
@@ -472,12 +475,13 @@ def _apply_set(data: dict, parts: list[str], value: Any, item: str) -> None:
     node[parts[-1]] = value
 
 
-def load_config(
+def load_raw(
     preset: str | None = None,
     config_file: str | Path | None = None,
     sets: list[str] | tuple[str, ...] = (),
-) -> Config:
-    """Resolve a configuration: preset (default ``case1``), then a file, then --set."""
+) -> dict:
+    """The raw dict of preset (default ``case1``), then a file, then --set, with the
+    tables that are not part of one run (``[sweep]``, ``[tune]``) still in it."""
     if preset is None and config_file is None:
         preset = "case1"
     data: dict = {}
@@ -493,7 +497,16 @@ def load_config(
     for item in sets:
         parts, value = parse_set(item)
         _apply_set(data, parts, value, item)
-    return from_dict(data)
+    return data
+
+
+def load_config(
+    preset: str | None = None,
+    config_file: str | Path | None = None,
+    sets: list[str] | tuple[str, ...] = (),
+) -> Config:
+    """Resolve a configuration: preset (default ``case1``), then a file, then --set."""
+    return from_dict(load_raw(preset, config_file, sets))
 
 
 def _toml_value(v: Any) -> str:

@@ -106,20 +106,35 @@ def _flatten(parts: dict[str, ca.SX], layout: StateLayout) -> ca.SX:
 INPUTS = ("q", "qdot", "current", "q_ref", "qdot_ref", "xc", "qddot_ref", "qdddot_ref")
 
 
-def build_controller(cfg: Config) -> ca.Function:
+#: controller gains that ``gains=`` may replace by symbols (cndsc.tune)
+GAIN_NAMES = ("k", "tau", "gamma", "delta", "gamma_z", "nu_mu", "beta")
+
+
+def _gain(c, gains, name):
+    """controller.<name> as a list of elements: numbers, or the symbols in ``gains``."""
+    value = gains[name] if gains is not None and name in gains else getattr(c, name)
+    if isinstance(value, ca.SX):
+        return [value[j] for j in range(value.numel())]
+    return list(value) if isinstance(value, tuple) else [value]
+
+
+def build_controller(cfg: Config, gains: dict[str, ca.SX] | None = None) -> ca.Function:
     """(q, qdot, current, q_ref, qdot_ref, xc, qddot_ref, qdddot_ref) -> (voltage, xc_dot, *SIGNALS).
 
     ``cfg.controller.kind`` selects the law (docs/baselines.md); only backstepping
-    reads the reference's second and third derivatives."""
+    reads the reference's second and third derivatives. ``gains`` maps names in
+    GAIN_NAMES to SX symbols that stand in for the configured values; the Function
+    then has those symbols free (cndsc.tune wraps it)."""
     c, nom, eps = cfg.controller, cfg.controller.nominal, cfg.simulation.smoothing
     n, N = cfg.n, c.rbf.nodes
     layout = StateLayout(n, N)
-    k1, k2, k3 = c.k
-    tau2, tau3 = c.tau
-    g1, g2 = c.gamma
-    d1, d2 = c.delta
-    gz1, gz2 = c.gamma_z if c.kind == "cndsc" else (0.0, 0.0)  # nn-dsc: no composite learning
-    b1, b2g = c.beta
+    k1, k2, k3 = _gain(c, gains, "k")
+    tau2, tau3 = _gain(c, gains, "tau")
+    g1, g2 = _gain(c, gains, "gamma")
+    d1, d2 = _gain(c, gains, "delta")
+    gz1, gz2 = _gain(c, gains, "gamma_z") if c.kind == "cndsc" else (0.0, 0.0)  # nn-dsc: no composite learning
+    b1, b2g = _gain(c, gains, "beta")
+    (nu_mu,) = _gain(c, gains, "nu_mu")
     nk = nom.motor.gear_ratio * nom.motor.torque_constant
     Ln, Rn, kbn = nom.motor.inductance, nom.motor.resistance, nom.motor.back_emf_constant
 
@@ -175,8 +190,8 @@ def build_controller(cfg: Config) -> ca.Function:
             derivs["x3hat"] = f3_hat + W2phi + mu2 + u * (1 / Ln) + b2g * z2nn
         if learn:  # (34), (35), (46), (47), dimensions as in (50)
             e2, e3 = v2 + gz1 * z1nn, v3 + gz2 * z2nn
-            derivs.update(W1=g1 * (ca.mtimes(phi, e2.T) - d1 * W1), mu1=c.nu_mu * e2,
-                          W2=g2 * (ca.mtimes(phi, e3.T) - d2 * W2), mu2=c.nu_mu * e3)
+            derivs.update(W1=g1 * (ca.mtimes(phi, e2.T) - d1 * W1), mu1=nu_mu * e2,
+                          W2=g2 * (ca.mtimes(phi, e3.T) - d2 * W2), mu2=nu_mu * e3)
     elif c.kind == "backstepping":  # no filters: the virtual controls' derivatives by AD
         x2d = qdr - k1 * s1
         x2d_dot = qddr - k1 * (qd - qdr)
@@ -219,10 +234,12 @@ def build_controller(cfg: Config) -> ca.Function:
         [u, _flatten(derivs, layout)] + [signals[s] for s in SIGNALS],
         list(INPUTS),
         ["voltage", "xc_dot", *SIGNALS],
+        {"allow_free": gains is not None},
     )
 
 
-def build_controller_init(cfg: Config, controller: ca.Function | None = None) -> ca.Function:
+def build_controller_init(cfg: Config, controller: ca.Function | None = None,
+                          gains: dict[str, ca.SX] | None = None) -> ca.Function:
     """(q, qdot, current, q_ref, qdot_ref) -> xc(0), per SPEC.md.
 
     x2c(0) = x2d(0); then x3c(0) = x3d(0) with that x2c (so xdot_2c(0) = 0);
@@ -233,16 +250,16 @@ def build_controller_init(cfg: Config, controller: ca.Function | None = None) ->
     # the same initial state for every law: x3c(0) from the cndsc law (docs/baselines.md)
     if cfg.controller.kind != "cndsc" or controller is None:
         controller = build_controller(dataclasses.replace(
-            cfg, controller=dataclasses.replace(cfg.controller, kind="cndsc")))
+            cfg, controller=dataclasses.replace(cfg.controller, kind="cndsc")), gains)
     ctrl = controller
     q, qd, i = (ca.SX.sym(s, n) for s in ("q", "qdot", "current"))
     qr, qdr = ca.SX.sym("q_ref", n), ca.SX.sym("qdot_ref", n)
     zeros = {s: ca.SX.zeros(*layout.shape(s)) for s in CONTROLLER_STATES}
-    x2d = qdr - cfg.controller.k[0] * (q - qr)
+    x2d = qdr - _gain(cfg.controller, gains, "k")[0] * (q - qr)
     xs = dict(zeros, x2c=x2d, x2hat=qd, x3hat=i)
     x3d = ctrl(q=q, qdot=qd, current=i, q_ref=qr, qdot_ref=qdr, xc=_flatten(xs, layout))["x3d"]
     xs["x3c"] = x3d
     return ca.Function(
         "controller_init", [q, qd, i, qr, qdr], [_flatten(xs, layout)],
-        ["q", "qdot", "current", "q_ref", "qdot_ref"], ["xc0"],
+        ["q", "qdot", "current", "q_ref", "qdot_ref"], ["xc0"], {"allow_free": gains is not None},
     )

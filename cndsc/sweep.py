@@ -186,14 +186,9 @@ def _read_done(path: Path, per_run: int) -> tuple[list[dict], set[int]]:
 def sweep(preset: str | None, config_file, base_sets: list[str], runs: int, seed: int, out: Path,
           workers: int = 2, scheduler: str | None = None, progress: bool | None = None) -> list[dict]:
     """Run the sweep; returns every row (old and new)."""
-    from .config import _merge, _preset_dict, _read_toml_text
+    from .config import load_raw
 
-    if preset is None and config_file is None:
-        preset = "case1"  # as load_config
-    raw = _preset_dict(preset) if preset else {}
-    if config_file:
-        raw = _merge(raw, _read_toml_text(Path(config_file).read_text(), str(config_file)))
-    spec = parse_sweep(raw.get("sweep"), base_sets, preset, config_file)
+    spec = parse_sweep(load_raw(preset, config_file, base_sets).get("sweep"), base_sets, preset, config_file)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "results.csv"
     old, done = _read_done(path, len(spec.controllers))
