@@ -172,18 +172,24 @@ def report(data: dict) -> str:
 
 
 def tune_gradient_table(data: dict) -> str:
-    """The gradient of the tuning cost three ways (bench/test_tune_gradient.py)."""
-    m = medians(data)
-    rows = [("CVODES adjoint (used)", "test_cvodes_adjoint"), ("CVODES forward sensitivities", "test_cvodes_forward"),
-            ("RK4 rollout h = 1e-4, reverse mode (VM)", "test_rk4_rollout")]
-    if "test_cvodes_adjoint" not in m:
+    """The gradient of the tuning cost, several ways (bench/test_tune_gradient.py)."""
+    rows = {}
+    for b in data["benchmarks"]:
+        if b["group"] and b["group"].startswith("tune-gradient"):
+            rows[(b["extra_info"]["gains"], b["name"].split("[")[0])] = b
+    if not rows:
         return ""
-    base = m["test_cvodes_adjoint"]["median"]
-    lines = ["| gradient of J, 1 s, 14 gains | time | × adjoint | relative error |", "|---|---|---|---|"]
-    for label, key in rows:
-        if key in m:
-            lines.append(f"| {label} | {fmt_time(m[key]['median'])} | {m[key]['median'] / base:.2f} | "
-                         f"{m[key]['rel_error']:.1e} |")
+    labels = {"test_adjoint": "CVODES adjoint (used)", "test_forward": "CVODES forward, one direction per gain",
+              "test_rk4_rollout": "RK4 rollout h = 1e-4, reverse mode (VM)"}
+    lines = ["| gradient of J (1 s, nominal plant) | gains | time (J and gradient) | × adjoint | relative error |",
+             "|---|---|---|---|---|"]
+    for n in sorted({k[0] for k in rows}, reverse=True):
+        base = rows[(n, "test_adjoint")]["stats"]["median"]
+        for key, label in labels.items():
+            if (n, key) in rows:
+                b = rows[(n, key)]
+                lines.append(f"| {label} | {n} | {fmt_time(b['stats']['median'])} | "
+                             f"{b['stats']['median'] / base:.2f} | {b['extra_info']['rel_error']:.1e} |")
     return "\n".join(lines) + "\n"
 
 

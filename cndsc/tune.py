@@ -464,7 +464,12 @@ def simulate_plant(preset, config_file, plant: Plant, gain_items: list[str]) -> 
     from .sweep import SWEEP_MAX_STEPS
 
     cfg = load_config(preset, config_file, [SWEEP_MAX_STEPS, *plant.sets, *gain_items])
-    res = simulate(cfg, progress=False, signals=True)
+    if cfg.simulation.controller == "sampled":
+        from .sampled import simulate_sampled
+
+        res = simulate_sampled(cfg, progress=False)
+    else:
+        res = simulate(cfg, progress=False, signals=True)
     m = compute_metrics(res, cfg)
     return {k: m[k] for k in ("success", "t_end", "rms_error_last_period", "max_abs_voltage")}
 
@@ -487,28 +492,31 @@ def run(preset, config_file, sets: list[str], params_flag: str | None, train: in
     result = tune(lambda h: Objective(preset, config_file, train_plants, spec, h), p0, spec, log)
     tuned_cfg = with_gains(cfg, spec.params, result.p)
     paper_items, tuned_items = gain_sets(cfg, spec.params), gain_sets(tuned_cfg, spec.params)
+    # the tuned gains first, so that a failure in the evaluation below loses nothing
+    out.mkdir(parents=True, exist_ok=True)
+    description = (f"Gains tuned by `cndsc tune` from {preset or config_file} "
+                   f"(seed {seed}, {train} training plants); see report.md")
+    atomic_write_text(out / "tuned.toml", tuned_toml(tuned_cfg, description, raw))
 
     # cost on the tuning horizon, and the exact model over t_final, for every plant
+    log(f"evaluating the start and tuned gains on {train} training and {holdout} held-out plants")
     rows = []
-    evals = [(pl, name) for pl in (*train_plants, *holdout_plants) for name in ("start", "tuned")]
-    bar = tqdm(total=len(evals), unit="run", desc="evaluate", disable=None)
-    cost_fns = {"train": Objective(preset, config_file, train_plants, spec),
-                "holdout": Objective(preset, config_file, holdout_plants, spec) if holdout else None}
+    bar = tqdm(total=2 * (train + holdout), unit="run", desc="evaluate", disable=None)
     for group, plants in (("train", train_plants), ("holdout", holdout_plants)):
+        if not plants:
+            continue
+        objective = Objective(preset, config_file, plants, spec)
+        parts = {name: objective.parts(p) for name, p in (("start", p0), ("tuned", result.p))}
         for j, plant in enumerate(plants):
             row = dict(plant=plant.label, group=group, drawn=plant.drawn)
-            for name, p, items in (("start", p0, paper_items), ("tuned", result.p, tuned_items)):
-                part = cost_fns[group].parts(p)[j] if cost_fns[group] else None
+            for name, items in (("start", paper_items), ("tuned", tuned_items)):
+                part = parts[name][j]
                 row[f"cost_{name}"] = None if part is None else float(np.sum(part))
                 row[name] = simulate_plant(preset, config_file, plant, items)
                 bar.update(1)
             rows.append(row)
     bar.close()
 
-    out.mkdir(parents=True, exist_ok=True)
-    description = (f"Gains tuned by `cndsc tune` from {preset or config_file} "
-                   f"(seed {seed}, {train} training plants); see report.md")
-    atomic_write_text(out / "tuned.toml", tuned_toml(tuned_cfg, description, raw))
     doc = dict(preset=preset, config=str(config_file) if config_file else None, sets=list(sets),
                seed=seed, train=train, holdout=holdout, params=list(spec.params), names=result.names,
                start=result.p0.tolist(), tuned=result.p.tolist(), lower=spec.lower.tolist(),
