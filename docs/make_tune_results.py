@@ -3,6 +3,8 @@ docs/tune-case1/tuned.toml, on held-out plants of case1 and of each robustness p
 
     python docs/make_tune_results.py                 # 8 plants per preset, ~15 minutes on 2 cores
     python docs/make_tune_results.py --plants 2      # quicker
+    python docs/make_tune_results.py --independent 999   # one more plant (held-out stream,
+                                                         # seed 999), 2 s, NumPy model and CVODES
 
 The gains come from
 
@@ -53,7 +55,12 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tuned", type=Path, default=HERE / "tune-case1" / "tune.json")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--independent", type=int, metavar="SEED",
+                    help="instead: one held-out plant of this seed through the NumPy model (SciPy) and CVODES")
     args = ap.parse_args()
+    if args.independent is not None:
+        independent(args.independent, args.tuned)
+        return
 
     from cndsc.config import load_config
     from cndsc.tune import HOLDOUT_STREAM, draw_plants, gain_sets, with_gains
@@ -90,6 +97,30 @@ def main() -> None:
                 cells = ("-", "-", "-")
             lines.append(f"| {preset} | {name} | {len(ok)} of {len(ms)} | {cells[0]} | {cells[1]} | {cells[2]} |")
     sys.stdout.write("\n".join(lines) + "\n")
+
+
+def independent(seed: int, tuned: Path) -> None:
+    """The paper's and the tuned gains on a plant nobody drew, 2 s, with the independent
+    NumPy model (simulation.integrator = scipy) and with the CasADi model (CVODES)."""
+    from cndsc.config import load_config
+    from cndsc.metrics import compute_metrics
+    from cndsc.simulation import simulate
+    from cndsc.tune import HOLDOUT_STREAM, draw_plants, gain_sets, with_gains
+
+    doc = json.loads(tuned.read_text())
+    params = tuple(doc["params"])
+    plant = draw_plants("case1", None, [], seed, HOLDOUT_STREAM, 1)[0]
+    base = load_config("case1")
+    print(f"plant: seed {seed}, {json.dumps(plant.drawn)}")
+    print("| gains | model | completed | RMS e, last period [mrad] (joint 1, 2) |\n|---|---|---|---|")
+    for name, items in (("paper", gain_sets(base, params)),
+                        ("tuned", gain_sets(with_gains(base, params, np.array(doc["tuned"])), params))):
+        for label, integ in (("NumPy (SciPy LSODA)", "scipy"), ("CasADi (CVODES)", "cvodes")):
+            cfg = load_config("case1", None, [*plant.sets, *items, "simulation.t_final=2.0",
+                                              f'simulation.integrator="{integ}"'])
+            m = compute_metrics(simulate(cfg, progress=False), cfg)
+            e = ", ".join(f"{x * 1e3:.4g}" for x in m["rms_error_last_period"])
+            print(f"| {name} | {label} | {m['success']} | {e} |")
 
 
 if __name__ == "__main__":
