@@ -8,7 +8,7 @@ and the tuner minimises its mean over N training plants drawn from the ``[sweep]
 distributions, with L-BFGS-B on the logarithms of the gains (they span five decades).
 J and its exact gradient come from CVODES: the cost is a quadrature of the integrator
 and ``casadi.gradient`` of it runs the adjoint (backward) sensitivity problem, whose
-cost does not grow with the number of gains (bench/tune_gradient.py measures it
+cost hardly grows with the number of gains (bench/test_tune_gradient.py measures it
 against forward sensitivities and an RK4 rollout; docs/results.md has the numbers).
 
 Sensitivities of a right-hand side with switches (sgn v in the friction, the
@@ -21,8 +21,13 @@ The ``[tune]`` table of a configuration::
     params = ["k", "tau", "gamma", "beta"]   # default: every gain the law uses
     voltage_weight = 1e-8                    # w [rad^2 / V^2]
     horizon = 2.0                            # T [s]
+    smoothing = 1e-3                         # the tuning model's simulation.smoothing
+    rtol = 1e-7                              # CVODES, also for the sensitivities
+    atol = 1e-9
+    max_iterations = 30                      # L-BFGS-B iterations per horizon
     [tune.bounds]
-    k = [0.1, 3000.0]                        # every element of controller.k
+    k = [0.1, 3000.0]                        # every element of controller.k, or
+    tau = [[1e-3, 0.01], [2e-4, 0.05]]       # one [low, high] per element
 """
 
 from __future__ import annotations
@@ -125,7 +130,7 @@ def gain_sets(cfg: Config, params: tuple[str, ...]) -> list[str]:
 
 def parse_tune(raw: dict | None, cfg: Config, params_flag: str | None = None) -> TuneSpec:
     """Validate the [tune] table (and --params) against the configured control law."""
-    raw = dict(raw or {})
+    raw = {} if raw is None else raw
     if not isinstance(raw, dict):
         raise ConfigError(f"tune: expected a table, got {raw!r}")
     kind = cfg.controller.kind
