@@ -288,7 +288,11 @@ def _cmd_tune(args) -> int:
     doc = run(args.preset, args.config, list(args.sets), args.params, args.train, args.holdout, args.seed, out)
     sys.stdout.write((out / "report.md").read_text())
     print(f"wrote {out / 'tuned.toml'} (use it with --config), {out / 'report.md'}, {out / 'tune.json'}")
-    return EXIT_OK if doc["cost_tuned"] == doc["cost_tuned"] else EXIT_FAILED
+    if doc["cost_tuned"] != doc["cost_tuned"]:  # NaN: the tuned gains fail over tune.horizon
+        print(f"cndsc: tuning did not reach tune.horizon: {doc['message']}; raise tune.max_iterations "
+              f"or start from other gains", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
 
 
 def _cmd_complexity(args) -> int:

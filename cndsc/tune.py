@@ -314,9 +314,18 @@ class Objective:
                 out.append(None)
         return out
 
-    def failures(self, p: np.ndarray) -> list[int]:
-        """Indices of the plants whose cost cannot be integrated at p."""
-        return [j for j, part in enumerate(self.parts(p)) if part is None]
+    def failures(self, p: np.ndarray, gradient: bool = False) -> list[int]:
+        """Indices of the plants whose cost (or, with ``gradient``, its gradient: the
+        backward solve can fail where the forward one does not) cannot be integrated at p."""
+        if not gradient:
+            return [j for j, part in enumerate(self.parts(p)) if part is None]
+        out = []
+        for j, f in enumerate(self._grad):
+            try:
+                self._call(f, p)
+            except IntegrationFailed:
+                out.append(j)
+        return out
 
     def value(self, p: np.ndarray) -> float:
         return float(np.mean([float(self._call(f, p)[0]) for f in self._value]))
@@ -340,7 +349,8 @@ MAX_STEPS_PER_SECOND = 20000
 
 
 def _reason(text: str) -> str:
-    for flag in ("CV_TOO_MUCH_WORK", "CV_CONV_FAILURE", "CV_ERR_FAILURE", "CV_TOO_MUCH_ACC"):
+    for flag in ("CV_TOO_MUCH_WORK", "CV_CONV_FAILURE", "CV_ERR_FAILURE", "CV_TOO_MUCH_ACC",
+                 "CV_FIRST_RHSFUNC_ERR", "CV_RHSFUNC_FAIL", "CV_REPTD_RHSFUNC_ERR", "CV_UNREC_RHSFUNC_ERR"):
         if flag in text:
             return f"CVODES {flag}"
     return text.strip().splitlines()[-1]
@@ -365,6 +375,8 @@ class TuneResult:
 
 #: the shortest horizon the continuation starts from, as a fraction of tune.horizon
 MIN_HORIZON_FRACTION = 1 / 64
+#: how the horizon grows after each stage: doubled, or less if the gains fail on that
+HORIZON_GROWTH = (2.0, 1.5, 1.25)
 
 
 def tune(make_objective, p0: np.ndarray, spec: TuneSpec, log=print) -> TuneResult:
@@ -374,7 +386,8 @@ def tune(make_objective, p0: np.ndarray, spec: TuneSpec, log=print) -> TuneResul
     plant make its cost impossible to integrate over the whole horizon (with the paper's
     gains some case1 plants diverge within 0.3 s), so the tuner starts on the longest
     horizon T / 2^k on which the starting gains survive every plant, optimises there,
-    doubles the horizon and goes on from the result, until it reaches T.
+    doubles the horizon (or grows it by 1.5 or 1.25 if the gains fail on the double)
+    and goes on from the result, until it reaches T.
     """
     tic = time.perf_counter()
     T = spec.horizon
@@ -395,17 +408,27 @@ def tune(make_objective, p0: np.ndarray, spec: TuneSpec, log=print) -> TuneResul
     while True:
         horizons.append(horizon)
         log(f"horizon {horizon:.4g} s")
-        p, message = _minimize(objective, p, spec, history, log, tic)
+        try:
+            p, message = _minimize(objective, p, spec, history, log, tic)
+        except IntegrationFailed as exc:  # the cost integrates but its adjoint does not
+            message = f"continuation stopped: the gradient on a {horizon:.4g} s horizon fails ({exc})"
+            log(message)
+            horizons.pop()
+            break
         if horizon >= T * (1 - 1e-12):
             break
-        horizon = min(T, 2 * horizon)
-        objective = full if horizon >= T * (1 - 1e-12) else make_objective(horizon)
-        failed = objective.failures(p)
+        for factor in HORIZON_GROWTH:  # the longest next horizon the gains survive
+            longer = min(T, factor * horizon)
+            objective = full if longer >= T * (1 - 1e-12) else make_objective(longer)
+            failed = objective.failures(p, gradient=True)
+            if not failed:
+                break
         if failed:
-            message = (f"continuation stopped: the gains tuned on a {horizons[-1]:.4g} s horizon fail "
-                       f"on {objective.plants[failed[0]].label} within {horizon:.4g} s")
+            message = (f"continuation stopped: the gains tuned on a {horizon:.4g} s horizon fail "
+                       f"on {objective.plants[failed[0]].label} within {HORIZON_GROWTH[-1] * horizon:.4g} s")
             log(message)
             break
+        horizon = longer
     cost = full.value(p) if not full.failures(p) else math.nan
     return TuneResult(spec.params, full.names, p0, p, cost0, cost, horizons, history, message,
                       time.perf_counter() - tic)

@@ -115,6 +115,26 @@ def test_small_problem_tuning_lowers_the_cost_and_the_preset_loads(tmp_path):
     assert np.all(np.isfinite(metrics["rms_error_last_period"]))
 
 
+def test_continuation_starts_short_when_the_start_diverges_and_reaches_the_horizon():
+    """Train plant 0 of seed 0 has R = 0.796 ohm < R_n - k3 L_n: the paper's gains make it
+    diverge within 0.3 s. The tuner must start on a shorter horizon, end on the full one
+    with a finite cost, and the exact model must then complete the horizon."""
+    cfg = load_config("case1")
+    spec = T.parse_tune({"horizon": 0.5, "max_iterations": 6, "params": ["k"]}, cfg)
+    plants = T.draw_plants("case1", None, [], 0, T.TRAIN_STREAM, 1)
+    assert plants[0].drawn["plant.motor.resistance"][0] < 0.83 - 20 * 0.63e-3
+    p0 = T.gain_vector(cfg, spec.params)
+    lines = []
+    r = T.tune(lambda h: T.Objective("case1", None, plants, spec, h), p0, spec, log=lines.append)
+    assert r.cost0 is None  # the start cannot be integrated over 0.5 s
+    assert r.horizons[0] < 0.5 and r.horizons[-1] == 0.5
+    assert np.isfinite(r.cost) and r.cost < 1e-2
+    assert any(line.startswith("starting gains fail on train 0") for line in lines)
+    m = T.simulate_plant("case1", None, plants[0], [*T.gain_sets(T.with_gains(cfg, ("k",), r.p), ("k",)),
+                                                    "simulation.t_final=0.5"])
+    assert m["success"] and max(m["rms_error_last_period"]) < 0.05
+
+
 @pytest.mark.parametrize("args,words", [
     (["--params", "k,frobnicate"], "--params: unknown gain 'frobnicate'"),
     (["--params", ""], "--params: name at least one gain"),
