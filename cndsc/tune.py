@@ -68,8 +68,8 @@ DEFAULT_BOUNDS = {
     "nu_mu": (1e-4, 10.0),
     "beta": (0.1, 1e4),
 }
-#: what the bounds themselves may be: tau below 1e-4 s is faster than any sampled
-#: controller can realise, above 1 s it is no longer a filter of a 1 Hz reference
+#: what the bounds themselves may be: tau below 1e-4 s (one sample at 10 kHz) is faster
+#: than a sampled controller can realise, above 1 s it is no filter of a 1 Hz reference
 PHYSICAL_LIMITS = {"tau": (1e-4, 1.0)}
 
 SCALARS = {  # key: (default, check)
@@ -386,7 +386,7 @@ def tune(make_objective, p0: np.ndarray, spec: TuneSpec, log=print) -> TuneResul
     plant make its cost impossible to integrate over the whole horizon (with the paper's
     gains some case1 plants diverge within 0.3 s), so the tuner starts on the longest
     horizon T / 2^k on which the starting gains survive every plant, optimises there,
-    doubles the horizon (or grows it by 1.5 or 1.25 if the gains fail on the double)
+    doubles the horizon (or grows it by 1.5 or 1.25 if the gradient fails on the double)
     and goes on from the result, until it reaches T.
     """
     tic = time.perf_counter()
