@@ -32,7 +32,7 @@ import numpy as np
 
 from .config import CONTROLLER_KINDS, ConfigError, load_config
 
-__all__ = ["SweepSpec", "parse_sweep", "sample", "run_one", "sweep", "COLUMNS"]
+__all__ = ["SweepSpec", "parse_sweep", "sample", "draw", "run_one", "sweep", "COLUMNS"]
 
 METRICS = ("rms_error_last_period", "max_abs_error", "max_abs_voltage", "rms_voltage", "max_abs_current",
            "electrical_energy_J")
@@ -101,7 +101,11 @@ def _assignment(p: Param, values) -> str:
 
 
 def sample(spec: SweepSpec, seed: int, run: int) -> list[tuple[Param, np.ndarray]]:
-    rng = np.random.default_rng([seed, run])
+    return draw(spec, np.random.default_rng([seed, run]))
+
+
+def draw(spec: SweepSpec, rng: np.random.Generator) -> list[tuple[Param, np.ndarray]]:
+    """One value (or vector) per declared distribution, in declaration order."""
     out = []
     for p in spec.params:
         a, b = np.asarray(p.a), np.asarray(p.b)

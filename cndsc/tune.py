@@ -240,18 +240,15 @@ class Plant:
 def draw_plants(preset, config_file, base_sets: list[str], seed: int, stream: int, count: int) -> list[Plant]:
     """``count`` plants from the [sweep] distributions; the controller's nominal model
     stays at the configuration's (as in `cndsc sweep`)."""
-    from .sweep import _assignment, _pin_nominal, parse_sweep
+    from .sweep import _assignment, _pin_nominal, draw, parse_sweep
 
     spec = parse_sweep(load_raw(preset, config_file, base_sets).get("sweep"), base_sets, preset, config_file)
     pinned = _pin_nominal(load_config(preset, config_file, base_sets))
     label = {TRAIN_STREAM: "train", HOLDOUT_STREAM: "holdout"}.get(stream, f"stream{stream}")
     plants = []
     for j in range(count):
-        rng = np.random.default_rng([seed, stream, j])
         drawn, sets = {}, []
-        for p in spec.params:
-            a, b = np.asarray(p.a), np.asarray(p.b)
-            v = rng.uniform(a, b) if p.dist == "uniform" else rng.normal(a, b)
+        for p, v in draw(spec, np.random.default_rng([seed, stream, j])):
             drawn[p.key] = np.atleast_1d(v).tolist()
             sets.append(_assignment(p, np.atleast_1d(v)))
         all_sets = (*base_sets, *pinned, *sets)
