@@ -137,14 +137,9 @@ def _cmd_simulate(args) -> int:
     from .io import atomic_write_text, save_json, save_npz
     from .metrics import compute_metrics
 
-    if cfg.simulation.controller == "sampled":
-        from .sampled import simulate_sampled
+    from .simulation import run_configured
 
-        res = simulate_sampled(cfg)
-    else:
-        from .simulation import simulate
-
-        res = simulate(cfg)
+    res = run_configured(cfg)
     metrics = compute_metrics(res, cfg)
     metrics["preset"] = name
     from .lyapunov import boundedness, lyapunov

@@ -10,7 +10,7 @@ from .config import CONTROLLER_KINDS, Config, ConfigError, to_dict
 from .io import atomic_write_bytes, atomic_write_text, save_json
 from .lyapunov import boundedness, lyapunov
 from .metrics import compute_metrics
-from .simulation import simulate
+from .simulation import run_configured
 
 __all__ = ["parse_controllers", "compare", "markdown_table"]
 
@@ -48,12 +48,7 @@ def compare(cfg: Config, kinds: list[str], out: Path, plot: bool = True) -> dict
         if sampled and kind == "backstepping":  # the drive step takes no reference derivatives
             results[kind] = {"skipped": "backstepping has no sampled (drive) step"}
             continue
-        if sampled:
-            from .sampled import simulate_sampled
-
-            res = simulate_sampled(c)
-        else:
-            res = simulate(c)
+        res = run_configured(c)
         m = compute_metrics(res, c)
         m["lyapunov"] = boundedness(res.t, lyapunov(res, c)["V"], res.success)
         results[kind] = m

@@ -45,6 +45,7 @@ __all__ = [
     "load_raw",
     "parse_set",
     "to_toml",
+    "table_toml",
     "from_dict",
     "to_dict",
 ]
@@ -540,3 +541,24 @@ def to_toml(cfg: Config) -> str:
 
     table("", to_dict(cfg))
     return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def table_toml(name: str, d: dict) -> str:
+    """A raw table such as [sweep] or [tune] as TOML: its scalars, then each sub-table,
+    whose values may be inline tables (the [sweep.params] distributions)."""
+    lines = [f"[{name}]"]
+    subs = []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            subs.append((k, v))
+        else:
+            lines.append(f"{k} = {_toml_value(v)}")
+    for k, v in subs:
+        lines.append(f"\n[{name}.{k}]")
+        for kk, vv in v.items():
+            if isinstance(vv, dict):
+                inner = ", ".join(f"{a} = {_toml_value(b)}" for a, b in vv.items())
+                lines.append(f'"{kk}" = {{ {inner} }}')
+            else:
+                lines.append(f'"{kk}" = {_toml_value(vv)}')
+    return "\n".join(lines) + "\n"

@@ -23,7 +23,7 @@ from .closed_loop import SIGNAL_NAMES, ClosedLoop, build_closed_loop
 from .config import Config
 from .layout import StateLayout
 
-__all__ = ["SimulationResult", "IntegrationError", "Prepared", "prepare", "simulate", "INTEGRATOR_TABLE",
+__all__ = ["SimulationResult", "IntegrationError", "Prepared", "prepare", "simulate", "run_configured", "INTEGRATOR_TABLE",
            "output_grid", "evaluate_signals", "single_threaded_lapack"]
 
 #: Simulated seconds per chunk, by integrator. CVODES and IDAS restart at every
@@ -368,3 +368,13 @@ def simulate(
         res.signals = evaluate_signals(cl, t, X)
     res.wall_time = time.perf_counter() - wall0
     return res
+
+
+def run_configured(cfg: Config, progress: bool | None = None) -> SimulationResult:
+    """One run as ``cfg.simulation.controller`` says: the continuous closed loop, or the
+    generated discrete controller on the CVODES plant (cndsc.sampled)."""
+    if cfg.simulation.controller == "sampled":
+        from .sampled import simulate_sampled  # sampled builds on this module
+
+        return simulate_sampled(cfg, progress=progress)
+    return simulate(cfg, progress=progress)

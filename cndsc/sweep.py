@@ -133,7 +133,7 @@ def run_one(preset: str | None, config_file, base_sets: list[str], spec: SweepSp
     """One sample, every controller: the result rows (plain values, picklable)."""
     from .compare import with_kind
     from .metrics import compute_metrics
-    from .simulation import simulate
+    from .simulation import run_configured
 
     drawn = sample(spec, seed, run)
     # the controller keeps the preset's nominal model while the plant varies
@@ -147,7 +147,7 @@ def run_one(preset: str | None, config_file, base_sets: list[str], spec: SweepSp
     rows = []
     for kind in spec.controllers:
         c = with_kind(cfg, kind)
-        res = simulate(c, progress=False, signals=True)
+        res = run_configured(c, progress=False)
         m = compute_metrics(res, c)
         row = dict(run=run, controller=kind, success=bool(m["success"]), t_end=m["t_end"], message="")
         for p, v in drawn:

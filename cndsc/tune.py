@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config, ConfigError, _toml_value, load_config, load_raw, to_toml
+from .config import Config, ConfigError, _toml_value, load_config, load_raw, table_toml, to_toml
 from .controller import GAIN_NAMES
 
 __all__ = ["TuneSpec", "parse_tune", "Plant", "draw_plants", "Objective", "tune", "TuneResult",
@@ -280,10 +280,11 @@ class Objective:
         self.horizon = spec.horizon if horizon is None else horizon
         self.names: list[str] = []
         self._value, self._grad = [], []
+        self._last: tuple[bytes, list] = (b"", [])  # the gradient at the last p asked for
         for plant in plants:
             cfg = load_config(preset, config_file, [*plant.sets, f"simulation.smoothing={spec.smoothing!r}"])
             pl = build_parametric_loop(cfg, spec.params)
-            self.names = [f"{g}[{j}]" if isinstance(getattr(cfg.controller, g), tuple) else g for g, j in pl.names]
+            self.names = element_names(cfg, spec.params)
             t = ca.SX.sym("t")
             x = ca.SX.sym("x", pl.layout.size)
             p = ca.SX.sym("p", len(pl.names))
@@ -316,20 +317,31 @@ class Objective:
         backward solve can fail where the forward one does not) cannot be integrated at p."""
         if not gradient:
             return [j for j, part in enumerate(self.parts(p)) if part is None]
-        out = []
-        for j, f in enumerate(self._grad):
-            try:
-                self._call(f, p)
-            except IntegrationFailed:
-                out.append(j)
-        return out
+        return [j for j, r in enumerate(self._gradients(p)) if isinstance(r, IntegrationFailed)]
 
     def value(self, p: np.ndarray) -> float:
         return float(np.mean([float(self._call(f, p)[0]) for f in self._value]))
 
     def value_and_gradient(self, p: np.ndarray) -> tuple[float, np.ndarray]:
-        out = [self._call(f, p) for f in self._grad]
+        out = self._gradients(p)
+        for r in out:
+            if isinstance(r, IntegrationFailed):
+                raise r
         return float(np.mean([float(j) for j, _ in out])), np.mean([np.asarray(g).ravel() for _, g in out], axis=0)
+
+    def _gradients(self, p: np.ndarray) -> list:
+        """(J, dJ/dp) per plant, or the IntegrationFailed; the last p's are kept, since a
+        stage of the tuner starts where its growth check evaluated them."""
+        key = np.asarray(p, float).tobytes()
+        if self._last[0] != key:
+            out = []
+            for f in self._grad:
+                try:
+                    out.append(self._call(f, p))
+                except IntegrationFailed as exc:
+                    out.append(exc)
+            self._last = (key, out)
+        return self._last[1]
 
     @staticmethod
     def _call(f, p):
@@ -363,7 +375,9 @@ class TuneResult:
     p0: np.ndarray
     p: np.ndarray
     cost0: float | None  # at the full horizon; None if the starting gains fail there
-    cost: float
+    cost: float  # NaN if the tuned gains fail there
+    parts0: list  # per training plant: (error term, voltage term) at p0, or None if it fails
+    parts: list  # the same at p
     horizons: list[float]
     history: list[dict]
     message: str
@@ -389,8 +403,9 @@ def tune(make_objective, p0: np.ndarray, spec: TuneSpec, log=print) -> TuneResul
     tic = time.perf_counter()
     T = spec.horizon
     full = make_objective(T)
-    failed = full.failures(p0)
-    cost0 = None if failed else full.value(p0)
+    parts0 = full.parts(p0)
+    failed = [j for j, part in enumerate(parts0) if part is None]
+    cost0 = None if failed else _mean_cost(parts0)
     horizon, objective = T, full
     while failed:
         horizon /= 2
@@ -426,9 +441,14 @@ def tune(make_objective, p0: np.ndarray, spec: TuneSpec, log=print) -> TuneResul
             log(message)
             break
         horizon = longer
-    cost = full.value(p) if not full.failures(p) else math.nan
-    return TuneResult(spec.params, full.names, p0, p, cost0, cost, horizons, history, message,
+    parts = full.parts(p)
+    cost = math.nan if any(part is None for part in parts) else _mean_cost(parts)
+    return TuneResult(spec.params, full.names, p0, p, cost0, cost, parts0, parts, horizons, history, message,
                       time.perf_counter() - tic)
+
+
+def _mean_cost(parts: list) -> float:
+    return float(np.mean([np.sum(part) for part in parts]))
 
 
 def _minimize(objective: Objective, p0: np.ndarray, spec: TuneSpec, history: list, log, tic):
@@ -485,16 +505,11 @@ def log_stderr(line: str) -> None:
 def simulate_plant(preset, config_file, plant: Plant, gain_items: list[str]) -> dict:
     """The exact model (no smoothing) over simulation.t_final: the report's metrics."""
     from .metrics import compute_metrics
-    from .simulation import simulate
+    from .simulation import run_configured
     from .sweep import SWEEP_MAX_STEPS
 
     cfg = load_config(preset, config_file, [SWEEP_MAX_STEPS, *plant.sets, *gain_items])
-    if cfg.simulation.controller == "sampled":
-        from .sampled import simulate_sampled
-
-        res = simulate_sampled(cfg, progress=False)
-    else:
-        res = simulate(cfg, progress=False, signals=True)
+    res = run_configured(cfg, progress=False)
     m = compute_metrics(res, cfg)
     return {k: m[k] for k in ("success", "t_end", "rms_error_last_period", "max_abs_voltage")}
 
@@ -530,8 +545,11 @@ def run(preset, config_file, sets: list[str], params_flag: str | None, train: in
     for group, plants in (("train", train_plants), ("holdout", holdout_plants)):
         if not plants:
             continue
-        objective = Objective(preset, config_file, plants, spec)
-        parts = {name: objective.parts(p) for name, p in (("start", p0), ("tuned", result.p))}
+        if group == "train":  # the tuner has them
+            parts = {"start": result.parts0, "tuned": result.parts}
+        else:
+            objective = Objective(preset, config_file, plants, spec)
+            parts = {name: objective.parts(p) for name, p in (("start", p0), ("tuned", result.p))}
         for j, plant in enumerate(plants):
             row = dict(plant=plant.label, group=group, drawn=plant.drawn)
             for name, items in (("start", paper_items), ("tuned", tuned_items)):
@@ -560,27 +578,8 @@ def tuned_toml(cfg: Config, description: str, raw: dict) -> str:
     text = to_toml(dataclasses.replace(cfg, description=description))
     for name in ("sweep", "tune"):
         if raw.get(name):
-            text += "\n" + _table_toml(name, raw[name])
+            text += "\n" + table_toml(name, raw[name])
     return text
-
-
-def _table_toml(name: str, d: dict) -> str:
-    lines = [f"[{name}]"]
-    subs = []
-    for k, v in d.items():
-        if isinstance(v, dict):
-            subs.append((k, v))
-        else:
-            lines.append(f"{k} = {_toml_value(v)}")
-    for k, v in subs:
-        lines.append(f"\n[{name}.{k}]")
-        for kk, vv in v.items():
-            if isinstance(vv, dict):
-                inner = ", ".join(f"{a} = {_toml_value(b)}" for a, b in vv.items())
-                lines.append(f'"{kk}" = {{ {inner} }}')
-            else:
-                lines.append(f'"{kk}" = {_toml_value(vv)}')
-    return "\n".join(lines) + "\n"
 
 
 def _fmt(v, scale=1.0, digits=3):

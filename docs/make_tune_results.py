@@ -34,11 +34,10 @@ PRESETS = ("case1", "mass-plus30", "mass-minus30", "friction-unknown", "motor-rl
 
 def sweep_table_file(tmp: Path) -> Path:
     """case1's [sweep] table alone, to lay over any preset."""
-    from cndsc.config import load_raw
-    from cndsc.tune import _table_toml
+    from cndsc.config import load_raw, table_toml
 
     path = tmp / "sweep-case1.toml"
-    path.write_text(_table_toml("sweep", load_raw("case1")["sweep"]))
+    path.write_text(table_toml("sweep", load_raw("case1")["sweep"]))
     return path
 
 

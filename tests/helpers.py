@@ -1,7 +1,18 @@
 """Shared helpers of the test suite: random closed-loop states and error scales."""
 
+import os
+import subprocess
+import sys
+
 import casadi as ca
 import numpy as np
+
+
+def run_cndsc(*args, cwd=None, env=None, timeout=900):
+    """`python -m cndsc ARGS` as a subprocess (warnings silenced), output captured."""
+    env = dict(os.environ if env is None else env, PYTHONWARNINGS="ignore")
+    return subprocess.run([sys.executable, "-m", "cndsc", *args], capture_output=True, text=True,
+                          cwd=cwd, env=env, timeout=timeout, check=False)
 
 def random_states(layout, rng, count):
     """States spread over every regime: Stribeck-scale and large velocities, currents on

@@ -1,9 +1,6 @@
 """The command line, run as a subprocess: exit codes, messages, result files."""
 
 import json
-import os
-import subprocess
-import sys
 import tomllib
 
 import numpy as np
@@ -12,10 +9,7 @@ import pytest
 from cndsc.config import from_dict, load_config
 
 
-def run(*args, cwd=None):
-    env = dict(os.environ, PYTHONWARNINGS="ignore")
-    return subprocess.run([sys.executable, "-m", "cndsc", *args], capture_output=True, text=True,
-                          cwd=cwd, env=env, timeout=600)
+from helpers import run_cndsc as run
 
 
 @pytest.mark.parametrize(

@@ -4,13 +4,12 @@ and order, the build cache, strict and sanitized builds, and a missing compiler.
 import json
 import os
 import subprocess
-import sys
 import types
 
 import casadi as ca
 import numpy as np
 import pytest
-from helpers import random_states, rel_err, term_scale
+from helpers import random_states, rel_err, run_cndsc, term_scale
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -204,10 +203,6 @@ def test_generated_c_builds_strict_and_runs_clean_under_sanitizers(case1, cc, sa
 # --- no compiler -----------------------------------------------------------------------------
 
 
-def run_cli(*args, env):
-    return subprocess.run([sys.executable, "-m", "cndsc", *args], capture_output=True, text=True,
-                          env=env, timeout=600)
-
 
 @pytest.mark.parametrize("env_change,words", [({"CC": "no-such-cc"}, "CC='no-such-cc': no such compiler"),
                                               ({"PATH": ""}, "no C compiler found")])
@@ -215,10 +210,10 @@ def test_without_a_compiler_there_is_a_clear_message_and_other_integrators_work(
     env = {k: v for k, v in os.environ.items() if k != "CC"}
     env.update(env_change)
     env["CNDSC_BUILD_DIR"] = str(tmp_path / "build")  # nothing cached to fall back on
-    p = run_cli("simulate", "--integrator", "rk4-c", "--t-final", "0.01", "--no-plot",
+    p = run_cndsc("simulate", "--integrator", "rk4-c", "--t-final", "0.01", "--no-plot",
                 "--out", str(tmp_path / "c"), env=env)
     assert p.returncode == 2 and words in p.stderr and "Traceback" not in p.stderr
-    p = run_cli("simulate", "--integrator", "cvodes", "--t-final", "0.01", "--no-plot",
+    p = run_cndsc("simulate", "--integrator", "cvodes", "--t-final", "0.01", "--no-plot",
                 "--out", str(tmp_path / "v"), env=env)
     assert p.returncode == 0, p.stderr
     assert (tmp_path / "v" / "results.npz").is_file()
@@ -227,7 +222,7 @@ def test_without_a_compiler_there_is_a_clear_message_and_other_integrators_work(
 @pytest.mark.parametrize("integrator", ["rk4-c", "euler-c", "cvodes-c"])
 def test_compiled_integrators_write_the_same_result_files(integrator, tmp_path, cc):
     out = tmp_path / integrator
-    p = run_cli("simulate", "--integrator", integrator, "--t-final", "0.2", "--no-plot", "--out", str(out),
+    p = run_cndsc("simulate", "--integrator", integrator, "--t-final", "0.2", "--no-plot", "--out", str(out),
                 env=dict(os.environ))
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())

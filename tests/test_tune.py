@@ -1,9 +1,6 @@
 """`cndsc tune`: the gain-parametric loop, the exact gradient, the tuner, the command."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -11,13 +8,8 @@ import pytest
 from cndsc import tune as T
 from cndsc.closed_loop import build_closed_loop, build_parametric_loop
 from cndsc.config import ConfigError, load_config
-from helpers import random_states
+from helpers import random_states, run_cndsc
 
-
-def run_cli(*args, cwd):
-    env = dict(os.environ, PYTHONWARNINGS="ignore")
-    return subprocess.run([sys.executable, "-m", "cndsc", *args], capture_output=True, text=True,
-                          cwd=cwd, env=env, timeout=900)
 
 
 @pytest.mark.parametrize("kind", sorted(T.KIND_GAINS))
@@ -85,7 +77,7 @@ def test_small_problem_tuning_lowers_the_cost_and_the_preset_loads(tmp_path):
     are no guide to a held-out plant, so its cost is only reported.)"""
     seed = _stable_seed()
     out = tmp_path / "tuned"
-    p = run_cli("tune", "--preset", "case1", "--set", "tune.horizon=1.0", "--set", "tune.max_iterations=3",
+    p = run_cndsc("tune", "--preset", "case1", "--set", "tune.horizon=1.0", "--set", "tune.max_iterations=3",
                 "--set", "simulation.t_final=1.0", "--params", "k,tau,beta", "--train", "2", "--holdout", "1",
                 "--seed", str(seed), "--out", str(out), cwd=tmp_path)
     assert p.returncode == 0, p.stderr
@@ -107,7 +99,7 @@ def test_small_problem_tuning_lowers_the_cost_and_the_preset_loads(tmp_path):
     base = load_config("case1")
     assert cfg.controller.k == tuple(doc["tuned"][0:3]) and cfg.controller.gamma == base.controller.gamma
     assert cfg.plant == base.plant
-    sim = run_cli("simulate", "--config", str(out / "tuned.toml"), "--t-final", "0.5", "--no-plot",
+    sim = run_cndsc("simulate", "--config", str(out / "tuned.toml"), "--t-final", "0.5", "--no-plot",
                   "--out", str(tmp_path / "sim"), cwd=tmp_path)
     assert sim.returncode == 0, sim.stderr
     metrics = json.loads((tmp_path / "sim" / "metrics.json").read_text())
@@ -158,14 +150,14 @@ def test_continuation_starts_short_when_the_start_diverges_and_reaches_the_horiz
 ])
 def test_bad_tune_input_exits_2_and_writes_nothing(args, words, tmp_path):
     out = tmp_path / "out"
-    p = run_cli("tune", "--preset", "case1", *args, "--out", str(out), cwd=tmp_path)
+    p = run_cndsc("tune", "--preset", "case1", *args, "--out", str(out), cwd=tmp_path)
     assert p.returncode == 2, (p.stdout, p.stderr)
     assert words in p.stderr and "Traceback" not in p.stderr
     assert not out.exists()
 
 
 def test_a_preset_without_sweep_table_is_refused(tmp_path):
-    p = run_cli("tune", "--preset", "mass-plus30", "--out", str(tmp_path / "o"), cwd=tmp_path)
+    p = run_cndsc("tune", "--preset", "mass-plus30", "--out", str(tmp_path / "o"), cwd=tmp_path)
     assert p.returncode == 2 and "no [sweep] table" in p.stderr
 
 
@@ -176,3 +168,15 @@ def test_train_and_holdout_draws_differ_and_repeat():
     assert not {json.dumps(x.drawn) for x in a} & {json.dumps(x.drawn) for x in b}
     with pytest.raises(ConfigError, match="no \\[sweep\\] table"):
         T.draw_plants("mass-plus30", None, [], 0, T.TRAIN_STREAM, 1)
+
+
+def test_tuned_toml_carries_the_sweep_and_tune_tables_back():
+    """tuned.toml writes [sweep] and [tune] so that the file works for `cndsc sweep` and
+    `cndsc tune` too: they must read back as written."""
+    import tomllib
+
+    from cndsc.config import load_raw, table_toml
+
+    raw = {**load_raw("case1"), "tune": {"horizon": 0.5, "params": ["k", "tau"], "bounds": {"k": [1.0, 500.0]}}}
+    text = table_toml("sweep", raw["sweep"]) + "\n" + table_toml("tune", raw["tune"])
+    assert tomllib.loads(text) == {"sweep": raw["sweep"], "tune": raw["tune"]}
