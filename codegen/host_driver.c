@@ -54,19 +54,32 @@ int cndsc_rhs_loop(long iters, double t, const double *x, double *xdot) {
   }                                                                      \
   return CNDSC_OK;
 
+/* a library holds the fixed steps its cndsc_dims.h names (CNDSC_HAS_RK4, CNDSC_HAS_EULER) */
+#ifdef CNDSC_HAS_RK4
 static int rollout_rk4(double t0, double dt, const double *x0, long m, double *out, long *done) {
   ROLLOUT_BODY(cndsc_rk4_interval)
 }
+#endif
 
+#ifdef CNDSC_HAS_EULER
 static int rollout_euler(double t0, double dt, const double *x0, long m, double *out, long *done) {
   ROLLOUT_BODY(cndsc_euler_interval)
 }
+#endif
 
-/* method: 0 = RK4, 1 = explicit Euler. out: m rows of CNDSC_NX. done: rows written. */
+/* method: 0 = RK4, 1 = explicit Euler. out: m rows of CNDSC_NX. done: rows written.
+   A method the library was built without is a bad argument. */
 int cndsc_rollout(int method, double t0, double dt, const double *x0, long m, double *out, long *done) {
   if (m < 0 || !x0 || !out || !done) return CNDSC_BAD_ARGUMENT;
+#ifdef CNDSC_HAS_RK4
   if (method == 0) return rollout_rk4(t0, dt, x0, m, out, done);
+#endif
+#ifdef CNDSC_HAS_EULER
   if (method == 1) return rollout_euler(t0, dt, x0, m, out, done);
+#endif
+  (void)method;
+  (void)t0;
+  (void)dt;
   *done = 0;
   return CNDSC_BAD_ARGUMENT;
 }

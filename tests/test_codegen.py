@@ -202,6 +202,24 @@ def test_generated_c_builds_strict_and_runs_clean_under_sanitizers(case1, cc, sa
         assert rel_err(got, want) <= 1e-11, method
 
 
+def test_a_library_holds_only_the_parts_asked_for(case1, cc, tmp_path):
+    """The embedded pairs build the RHS alone (on a URDF arm the Jacobian and the RK4
+    step are most of the compile): the same RHS bits, strict C, and a clear refusal of
+    a rollout it was built without."""
+    _, cl, full = case1
+    lean = build_model(cl, 1e-3, 1e-4, parts=())
+    assert set(lean.functions) == {"rhs"} and lean.library.folder != full.library.folder
+    x = random_states(cl.layout, np.random.default_rng(11), 1)[0]
+    assert np.array_equal(lean.xdot(0.3, x), full.xdot(0.3, x))
+    with pytest.raises(CompiledError, match="built without the 'rk4' step"):
+        lean.rollout("rk4", 0.0, x, 1)
+    src = lean.library.folder
+    compile_c(cc, [src / "host_driver.c", src / "dopri5.c", src / "cndsc_model.c"], tmp_path / "lean.so",
+              (*STRICT_FLAGS, "-O1", "-shared", "-fPIC"), [src])
+    with pytest.raises(ValueError, match="unknown host parts"):
+        build_model(cl, 1e-3, 1e-4, parts=("rk5",))
+
+
 # --- no compiler -----------------------------------------------------------------------------
 
 

@@ -70,14 +70,26 @@ def interval_rollout(step: ca.Function, k: int, h: float) -> ca.Function:
     return ca.Function(name, [t0, x0], [loop(ca.vertcat(t0, x0))[1:]], ["t0", "x0"], ["xf"])
 
 
-def model_functions(cl: ClosedLoop, interval: float, step: float) -> dict[str, ca.Function]:
-    """Every Function exported for the host: RHS, its Jacobian, the two fixed steps and
-    their one-output-interval rollouts."""
+#: what a host library can hold beside the RHS: its Jacobian (cvodes-c) and the fixed steps
+HOST_PARTS = ("jac", *FIXED_STEP_METHODS)
+
+
+def model_functions(cl: ClosedLoop, interval: float, step: float,
+                    parts: tuple[str, ...] = HOST_PARTS) -> dict[str, ca.Function]:
+    """The Functions exported for the host: the RHS and, as ``parts`` asks, its
+    Jacobian and the fixed steps with their one-output-interval rollouts. (An embedded
+    pair needs the RHS alone; on a URDF arm the Jacobian and the inlined RK4 step are
+    most of the compile time.)"""
+    unknown = sorted(set(parts) - set(HOST_PARTS))
+    if unknown:
+        raise ValueError(f"unknown host parts {unknown}; expected some of {HOST_PARTS}")
     rhs = ca.Function(f"{PREFIX}rhs", [cl.rhs.sx_in(0), cl.rhs.sx_in(1)],
                       cl.rhs.call([cl.rhs.sx_in(0), cl.rhs.sx_in(1)]), ["t", "x"], ["xdot"])
     k, h = steps_per_interval(interval, step)
-    fns = {"rhs": rhs, "jac_rhs": rhs.jacobian()}
-    for method in FIXED_STEP_METHODS:
+    fns = {"rhs": rhs}
+    if "jac" in parts:
+        fns["jac_rhs"] = rhs.jacobian()
+    for method in (m for m in FIXED_STEP_METHODS if m in parts):
         st = fixed_step(rhs, method)
         fns[f"{method}_step"] = st
         fns[f"{method}_interval"] = interval_rollout(st, k, h)

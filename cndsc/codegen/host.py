@@ -20,7 +20,8 @@ import numpy as np
 
 from cndsc.codegen.build import BuiltLibrary, build_library
 from cndsc.model.closed_loop import ClosedLoop
-from cndsc.codegen.generate import PREFIX, GenerationContext, model_functions, steps_per_interval
+from cndsc.codegen.generate import (FIXED_STEP_METHODS, HOST_PARTS, PREFIX, GenerationContext, model_functions,
+                                    steps_per_interval)
 
 __all__ = ["CompiledError", "CFunction", "CompiledModel", "Dopri", "build_model", "ROLLOUT_METHODS"]
 
@@ -167,6 +168,8 @@ class CompiledModel:
         x0 = np.ascontiguousarray(x0, dtype=np.float64)
         if x0.shape != (self.nx,):
             raise CompiledError(f"rollout: x0 has shape {x0.shape}, expected ({self.nx},)")
+        if f"{method}_step" not in self.functions:
+            raise CompiledError(f"rollout: this library was built without the {method!r} step")
         out = np.empty((m, self.nx))
         done = C.c_long(0)
         status = self._roll(ROLLOUT_METHODS[method], t0, self.interval, x0.ctypes.data_as(_dp), m,
@@ -260,12 +263,15 @@ class Dopri:
         return out, counts, None
 
 
-def build_model(cl: ClosedLoop, interval: float, step: float) -> CompiledModel:
-    """Generate, compile (or take from the cache) and load the host library."""
-    fns = model_functions(cl, interval, step)
+def build_model(cl: ClosedLoop, interval: float, step: float, parts: tuple[str, ...] = HOST_PARTS) -> CompiledModel:
+    """Generate, compile (or take from the cache) and load the host library: the RHS
+    and the ``parts`` of :data:`HOST_PARTS` (all by default)."""
+    fns = model_functions(cl, interval, step, parts)
     ctx = GenerationContext()
     for f in fns.values():
         ctx.add(f)
-    lib = build_library(ctx, dims={"CNDSC_NX": cl.layout.size})
+    dims = {"CNDSC_NX": cl.layout.size}
+    dims.update({f"CNDSC_HAS_{m.upper()}": 1 for m in FIXED_STEP_METHODS if f"{m}_step" in fns})
+    lib = build_library(ctx, dims=dims)
     k, h = steps_per_interval(interval, step)
     return CompiledModel(lib, fns, interval, k, h)

@@ -164,7 +164,7 @@ def _fixed_step_stepper(cl: ClosedLoop, cfg: Config, dt: float, chunk: int, meth
     """rk4-c / euler-c: the generated rollout, one ctypes call per chunk."""
     from cndsc.codegen.host import build_model
 
-    model = build_model(cl, dt, cfg.simulation.step)
+    model = build_model(cl, dt, cfg.simulation.step, parts=(method,))
     evals = {"rk4": 4, "euler": 1}[method]
 
     def step(t0: float, x0: np.ndarray, k: int):
@@ -180,7 +180,7 @@ def _compiled_cvodes_stepper(cl: ClosedLoop, cfg: Config, dt: float, chunk: int)
     """CVODES on the compiled RHS and its compiled Jacobian (casadi.external)."""
     from cndsc.codegen.host import build_model
 
-    model = build_model(cl, dt, cfg.simulation.step)
+    model = build_model(cl, dt, cfg.simulation.step, parts=("jac",))
     ext = ca.external("cndsc_rhs", str(model.library.path))
     return _casadi_stepper(cl, cfg, "cvodes", dt, chunk, rhs=ext)
 
@@ -194,7 +194,7 @@ def _dopri_stepper(cl: ClosedLoop, cfg: Config, dt: float, chunk: int, method: s
     from cndsc.codegen.host import build_model
 
     sim = cfg.simulation
-    model = build_model(cl, dt, sim.step)
+    model = build_model(cl, dt, sim.step, parts=())  # the RHS alone
     rate = float(sim.output_rate)
     t_end = max(float(sim.t_final), round(sim.t_final * rate) / rate)  # the grid's last time
     solver = model.dopri(sim.rtol, sim.atol, t_end, sim.max_steps, method)
