@@ -9,6 +9,8 @@ voltage limit applied to every plant.
     python docs/make_tune_results.py --tradeoff 80,120,200,0   # tracking against the voltage limit
     python docs/make_tune_results.py --independent 999   # one more plant (held-out stream,
                                                          # seed 999), 2 s, NumPy model and CVODES
+    python docs/make_tune_results.py --arms --tune-arms  # the URDF arms: tune each into
+                                                         # docs/tune-<arm>/, then the table
 
 The case1 gains come from
 
@@ -62,11 +64,16 @@ def main() -> None:
     ap.add_argument("--limit", type=float, default=LIMIT, help="plant.motor.voltage_limit of every plant [V]")
     ap.add_argument("--tune-presets", action="store_true", help="tune each preset into docs/tune-<preset>/")
     ap.add_argument("--tradeoff", metavar="U,U,...", help="tune case1 at these voltage limits (0: none)")
+    ap.add_argument("--arms", action="store_true", help="instead: the URDF arms' table (each its own drive limit)")
+    ap.add_argument("--tune-arms", action="store_true", help="with --arms: first tune each arm into docs/tune-<arm>/")
     ap.add_argument("--independent", type=int, metavar="SEED",
                     help="instead: one held-out plant of this seed through the NumPy model (SciPy) and CVODES")
     args = ap.parse_args()
     if args.independent is not None:
         independent(args.independent, args.tuned, args.limit)
+        return
+    if args.arms:
+        arms(args.plants, args.seed, args.tuned, args.workers, args.tune_arms)
         return
     if args.tune_presets:
         tune_presets(args.limit, args.workers)
@@ -160,6 +167,50 @@ def tradeoff(limits: list[float], workers: int) -> None:
             lines.append(f"| {u:g} | {label} | " + " | ".join(cells) + f" | {seconds} |")
         sys.stdout.write(lines[-2] + "\n" + lines[-1] + "\n")
         sys.stdout.flush()
+    sys.stdout.write("\n".join(lines) + "\n")
+
+
+#: the URDF arms and their drives [V]: so100's preset limit (its 7.4 V supply), the 48 V
+#: and 24 V buses that ur5.toml and xarm7.toml name
+ARMS = {"so100": 7.4, "ur5": 48.0, "xarm7": 24.0}
+
+
+def arms(plants: int, seed: int, tuned: Path, workers: int, tune_first: bool) -> None:
+    """Each URDF arm on held-out plants of its own [sweep] table, its drive's limit on
+    every plant: the paper's gains, the case1-tuned gains and (docs/tune-<arm>/) the
+    gains tuned on that arm (2 training and 2 held-out plants, 10 kHz float32 check)."""
+    from cndsc.config import load_config
+    from cndsc.studies.tune import HOLDOUT_STREAM, draw_plants, gain_overrides, run, with_gains
+    from cndsc.studies.tune.evaluate import check_sets
+
+    case1 = json.loads(tuned.read_text())
+    params = tuple(case1["params"])
+    jobs, keys = [], []
+    for arm, limit in ARMS.items():
+        sets = [f"plant.motor.voltage_limit={limit!r}"]
+        if tune_first:
+            run(arm, None, sets, None, 2, 2, seed, HERE / f"tune-{arm}", workers=workers)
+        sets += check_sets(load_config(arm, sets=sets))  # as the tuner's check: tsit5-c at rtol / 10
+        cfg = load_config(arm, sets=sets)
+        gains = {"paper": gain_overrides(cfg, params),
+                 "tuned on case1": gain_overrides(with_gains(cfg, params, np.array(case1["tuned"])), params)}
+        own = HERE / f"tune-{arm}" / "tune.json"
+        if own.is_file():
+            mine = json.loads(own.read_text())
+            gains[f"tuned on {arm}"] = gain_overrides(with_gains(cfg, params, np.array(mine["tuned"])), params)
+        for plant in draw_plants(arm, None, sets, seed, HOLDOUT_STREAM, plants):
+            for name, values in gains.items():
+                jobs.append((plant, values))
+                keys.append((arm, name))
+    with ProcessPoolExecutor(workers) as pool:
+        results = list(pool.map(job, jobs))
+    lines = [f"Held-out plants per arm: {plants} (seed {seed}); each arm's drive limit on every plant.", "",
+             "| arm | gains | completed 10 s | RMS e, median [mrad] (per joint) | RMS e, worst [mrad] "
+             "| max abs u, worst [V] | within the limit |", "|---|---|---|---|---|---|---|"]
+    for arm, limit in ARMS.items():
+        for name in dict.fromkeys(k[1] for k in keys if k[0] == arm):
+            ms = [m for k, m in zip(keys, results) if k == (arm, name)]
+            lines.append(f"| {arm} ({limit:g} V) | {name} | " + " | ".join(_cells(ms, limit)) + " |")
     sys.stdout.write("\n".join(lines) + "\n")
 
 

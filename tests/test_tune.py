@@ -185,3 +185,18 @@ def test_tuned_toml_carries_the_sweep_and_tune_tables_back():
     raw = {**load_raw("case1"), "tune": {"horizon": 0.5, "params": ["k", "tau"], "bounds": {"k": [1.0, 500.0]}}}
     text = table_toml("sweep", raw["sweep"]) + "\n" + table_toml("tune", raw["tune"])
     assert tomllib.loads(text) == {"sweep": raw["sweep"], "tune": raw["tune"]}
+
+
+def test_a_urdf_arm_is_checked_on_the_compiled_pair_only_where_it_can_be(monkeypatch, cc):
+    """The exact-model check of a URDF arm configured for CVODES (minutes a run on the
+    virtual machine) runs tsit5-c at rtol / 10 where a compiler exists; case1, another
+    chosen integrator, or no compiler: the run's own."""
+    from cndsc.studies.tune.evaluate import check_sets
+
+    arm = load_config("double-pendulum")
+    assert check_sets(arm) == ['simulation.integrator="tsit5-c"', f"simulation.rtol={arm.simulation.rtol / 10!r}"]
+    assert load_config("double-pendulum", sets=check_sets(arm)).simulation.integrator == "tsit5-c"
+    assert check_sets(load_config("case1")) == []
+    assert check_sets(load_config("double-pendulum", sets=['simulation.integrator="idas"'])) == []
+    monkeypatch.setenv("CC", "no-such-cc")
+    assert check_sets(arm) == []

@@ -8,7 +8,7 @@ import numpy as np
 
 from cndsc.config import load_config, load_raw
 from cndsc.util import interrupt
-from cndsc.studies.tune.evaluate import run_task, sampled_overrides, simulate_plant
+from cndsc.studies.tune.evaluate import check_sets, run_task, sampled_overrides, simulate_plant
 from cndsc.studies.tune.fast import RolloutObjective
 from cndsc.studies.tune.optimise import log_stderr, tune
 from cndsc.studies.tune.plants import draw_plants
@@ -28,8 +28,9 @@ def run(preset, config_file, sets: list[str], params_flag: str | None, train: in
     raw = load_raw(preset, config_file, sets)
     spec = parse_tune(raw.get("tune"), cfg, params_flag)
     rate = float(sample_rate if sample_rate is not None else cfg.sampled.sample_rate)
-    train_plants = draw_plants(preset, config_file, sets, seed, TRAIN_STREAM, train)
-    holdout_plants = draw_plants(preset, config_file, sets, seed, HOLDOUT_STREAM, holdout)
+    check = check_sets(cfg)  # the exact-model check's integrator (the plants'; the tuning is RK4)
+    train_plants = draw_plants(preset, config_file, [*sets, *check], seed, TRAIN_STREAM, train)
+    holdout_plants = draw_plants(preset, config_file, [*sets, *check], seed, HOLDOUT_STREAM, holdout)
     p0 = gain_vector(cfg, spec.params)
     amplitude = float(np.max(np.abs(cfg.reference.amplitude)))
     limit = list(np.broadcast_to(np.asarray(cfg.plant.motor.voltage_limit, float), (cfg.n,)))
@@ -52,7 +53,9 @@ def run(preset, config_file, sets: list[str], params_flag: str | None, train: in
 
         atomic_write_text(out / "tuned.toml", tuned_toml(tuned_cfg, description, raw))
         log(f"evaluating the start and tuned gains on {train} training and {holdout} held-out plants "
-            f"(continuous, and sampled at {rate:g} Hz in float32)")
+            f"(continuous, and sampled at {rate:g} Hz in float32)"
+            + (f"; continuous runs with {', '.join(check)} (a URDF arm: CVODES on the virtual machine "
+               f"takes minutes a run)" if check else ""))
         rows = _evaluate(pool, spec, train_plants, holdout_plants, result,
                          {"start": paper_gains, "tuned": tuned_gains}, rate)
     except BaseException:
@@ -65,7 +68,7 @@ def run(preset, config_file, sets: list[str], params_flag: str | None, train: in
                upper=spec.upper.tolist(), horizon=spec.horizon, horizons=result.horizons, step=spec.step,
                voltage_weight=spec.voltage_weight, smoothing=spec.smoothing, voltage_limit=limit,
                current_limit=list(spec.current_limit), voltage_margin=spec.voltage_margin, sample_rate=rate,
-               workers=workers if scheduler is None else scheduler,
+               workers=workers if scheduler is None else scheduler, check_sets=check,
                cost_start=result.cost0, cost_tuned=result.cost, message=result.message,
                seconds=result.seconds, history=result.history, plants=rows)
     doc["active"] = active_bounds(doc)

@@ -9,10 +9,27 @@ import numpy as np
 
 from cndsc.config import override
 
-__all__ = ["run_task", "simulate_plant", "METRICS", "sampled_overrides"]
+__all__ = ["run_task", "simulate_plant", "METRICS", "check_sets", "sampled_overrides"]
 
 METRICS = ("success", "t_end", "rms_error_last_period", "max_abs_voltage", "max_abs_applied_voltage",
            "max_abs_current")
+
+
+def check_sets(cfg) -> list[str]:
+    """--set lines for the exact-model check: on a URDF arm configured for CVODES on
+    CasADi's virtual machine (minutes per 10 s run there) and with a C compiler, the
+    compiled Tsitouras 5(4) at rtol / 10 (seconds, one RHS-only build per plant and
+    gain set; at rtol / 10 it is as accurate as CVODES at rtol on case1,
+    docs/integrators.md). Otherwise none: the run's own integrator."""
+    from cndsc.codegen.build import CompilerNotFound, find_compiler
+
+    if cfg.plant.robot.model != "urdf" or cfg.simulation.integrator != "cvodes":
+        return []
+    try:
+        find_compiler()
+    except CompilerNotFound:
+        return []
+    return ['simulation.integrator="tsit5-c"', f"simulation.rtol={cfg.simulation.rtol / 10!r}"]
 
 
 def sampled_overrides(rate: float) -> dict:

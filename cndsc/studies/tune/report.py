@@ -71,7 +71,8 @@ def report_md(doc: dict, cfg: Config) -> str:
               f"default_rng([{doc['seed']}, 1, j]), held-out plants from default_rng([{doc['seed']}, 2, j]). "
               f"RMS error (last reference period) and max |u| (the command) come from the exact model over "
               f"{cfg.simulation.t_final:g} s with the voltage limit applied (`cndsc simulate --config tuned.toml` "
-              f"with the plant's values); 'sampled' is the drive's step at {doc['sample_rate']:g} Hz in float32.", "",
+              f"with the plant's values{_check_text(doc)}); 'sampled' is the drive's step at {doc['sample_rate']:g} Hz "
+              f"in float32.", "",
               "## Gains", "", "| gain | start | tuned | bounds | active |", "|---|---|---|---|---|"]
     active = {a["name"]: a["bound"] for a in doc.get("active", [])}
     for name, a, b, lo, hi in zip(doc["names"], doc["start"], doc["tuned"], doc["lower"], doc["upper"]):
@@ -118,3 +119,8 @@ def report_md(doc: dict, cfg: Config) -> str:
     if doc["message"]:
         lines += ["", f"Optimiser: {doc['message']}"]
     return "\n".join(lines) + "\n"
+
+
+def _check_text(doc: dict) -> str:
+    sets = doc.get("check_sets") or []
+    return ", and " + ", ".join(f"`{s}`" for s in sets) if sets else ""
