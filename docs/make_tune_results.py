@@ -190,7 +190,7 @@ def arms(plants: int, seed: int, tuned: Path, workers: int, tune_first: bool) ->
         sets = [f"plant.motor.voltage_limit={limit!r}"]
         if tune_first:
             run(arm, None, sets, None, 2, 2, seed, HERE / f"tune-{arm}", workers=workers)
-        sets += check_sets(load_config(arm, sets=sets))  # as the tuner's check: tsit5-c at rtol / 10
+        sets += check_sets(load_config(arm, sets=sets))  # as the tuner's check: tsit5-c
         cfg = load_config(arm, sets=sets)
         gains = {"paper": gain_overrides(cfg, params),
                  "tuned on case1": gain_overrides(with_gains(cfg, params, np.array(case1["tuned"])), params)}

@@ -189,12 +189,12 @@ def test_tuned_toml_carries_the_sweep_and_tune_tables_back():
 
 def test_a_urdf_arm_is_checked_on_the_compiled_pair_only_where_it_can_be(monkeypatch, cc):
     """The exact-model check of a URDF arm configured for CVODES (minutes a run on the
-    virtual machine) runs tsit5-c at rtol / 10 where a compiler exists; case1, another
+    virtual machine) runs tsit5-c where a compiler exists; case1, another
     chosen integrator, or no compiler: the run's own."""
     from cndsc.studies.tune.evaluate import check_sets
 
     arm = load_config("double-pendulum")
-    assert check_sets(arm) == ['simulation.integrator="tsit5-c"', f"simulation.rtol={arm.simulation.rtol / 10!r}"]
+    assert check_sets(arm) == ['simulation.integrator="tsit5-c"']
     assert load_config("double-pendulum", sets=check_sets(arm)).simulation.integrator == "tsit5-c"
     assert check_sets(load_config("case1")) == []
     assert check_sets(load_config("double-pendulum", sets=['simulation.integrator="idas"'])) == []

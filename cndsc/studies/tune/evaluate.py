@@ -18,9 +18,11 @@ METRICS = ("success", "t_end", "rms_error_last_period", "max_abs_voltage", "max_
 def check_sets(cfg) -> list[str]:
     """--set lines for the exact-model check: on a URDF arm configured for CVODES on
     CasADi's virtual machine (minutes per 10 s run there) and with a C compiler, the
-    compiled Tsitouras 5(4) at rtol / 10 (seconds, one RHS-only build per plant and
-    gain set; at rtol / 10 it is as accurate as CVODES at rtol on case1,
-    docs/integrators.md). Otherwise none: the run's own integrator."""
+    compiled Tsitouras 5(4) at the same tolerances (seconds, one RHS-only build per
+    plant and gain set). Not at rtol / 10, where it is as accurate as CVODES on case1
+    (docs/integrators.md): there the tuned so100 gains (k3 = 2000) chatter on a
+    switching surface of the continuous loop and the explicit pair ran into
+    max_steps (h < 5e-7 s) on 2 of 4 plants. Otherwise none: the run's own integrator."""
     from cndsc.codegen.build import CompilerNotFound, find_compiler
 
     if cfg.plant.robot.model != "urdf" or cfg.simulation.integrator != "cvodes":
@@ -29,7 +31,7 @@ def check_sets(cfg) -> list[str]:
         find_compiler()
     except CompilerNotFound:
         return []
-    return ['simulation.integrator="tsit5-c"', f"simulation.rtol={cfg.simulation.rtol / 10!r}"]
+    return ['simulation.integrator="tsit5-c"']
 
 
 def sampled_overrides(rate: float) -> dict:
