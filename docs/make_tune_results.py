@@ -68,9 +68,14 @@ def main() -> None:
     ap.add_argument("--tune-arms", action="store_true", help="with --arms: first tune each arm into docs/tune-<arm>/")
     ap.add_argument("--independent", type=int, metavar="SEED",
                     help="instead: one held-out plant of this seed through the NumPy model (SciPy) and CVODES")
+    ap.add_argument("--arm", choices=sorted(ARMS), help="with --independent: that URDF arm (Pinocchio in the "
+                    "NumPy model), its docs/tune-<arm>/ gains and its drive limit")
     args = ap.parse_args()
     if args.independent is not None:
-        independent(args.independent, args.tuned, args.limit)
+        if args.arm:
+            independent(args.independent, HERE / f"tune-{args.arm}" / "tune.json", ARMS[args.arm], args.arm)
+        else:
+            independent(args.independent, args.tuned, args.limit)
         return
     if args.arms:
         arms(args.plants, args.seed, args.tuned, args.workers, args.tune_arms)
@@ -214,10 +219,10 @@ def arms(plants: int, seed: int, tuned: Path, workers: int, tune_first: bool) ->
     sys.stdout.write("\n".join(lines) + "\n")
 
 
-def independent(seed: int, tuned: Path, limit: float) -> None:
+def independent(seed: int, tuned: Path, limit: float, preset: str = "case1") -> None:
     """The paper's and the tuned gains on a plant nobody drew, 2 s, with the independent
-    NumPy model (simulation.integrator = scipy) and with the CasADi model (CVODES), the
-    voltage limit applied."""
+    NumPy model (simulation.integrator = scipy; Pinocchio for a URDF arm) and with the
+    CasADi model (CVODES), the voltage limit applied."""
     from cndsc.analysis.metrics import compute_metrics
     from cndsc.config import load_config, override
     from cndsc.sim.continuous import simulate
@@ -225,11 +230,11 @@ def independent(seed: int, tuned: Path, limit: float) -> None:
 
     doc = json.loads(tuned.read_text())
     params = tuple(doc["params"])
-    sets = [f"plant.motor.voltage_limit=[{limit!r}, {limit!r}]"]
-    plant = draw_plants("case1", None, sets, seed, HOLDOUT_STREAM, 1)[0]
-    base = load_config("case1", sets=sets)
+    sets = [f"plant.motor.voltage_limit={limit!r}"]
+    plant = draw_plants(preset, None, sets, seed, HOLDOUT_STREAM, 1)[0]
+    base = load_config(preset, sets=sets)
     print(f"plant: seed {seed}, {json.dumps(plant.drawn)}")
-    print("| gains | model | completed | RMS e, last period [mrad] (joint 1, 2) | max abs u [V] |\n|---|---|---|---|---|")
+    print("| gains | model | completed | RMS e, last period [mrad] (per joint) | max abs u [V] |\n|---|---|---|---|---|")
     for name, gains in (("paper", gain_overrides(base, params)),
                         ("tuned", gain_overrides(with_gains(base, params, np.array(doc["tuned"])), params))):
         for label, integ in (("NumPy (SciPy LSODA)", "scipy"), ("CasADi (CVODES)", "cvodes")):
