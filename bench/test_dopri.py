@@ -70,3 +70,33 @@ def test_dopri_case1_10s(benchmark, name):
                                 rhs_ns=rhs_ns, rhs_work_ms=work_ms, ratio=stats.median * 1e3 / work_ms,
                                 ratio_min=stats.min * 1e3 / work_ms, cpu_ms_min=min(cpu) * 1e3,
                                 rhs_cpu_ns=rhs_cpu_ns, ratio_cpu=min(cpu) / (nfev * rhs_cpu_ns * 1e-9))
+
+
+@pytest.mark.parametrize("grid", ["1kHz", "end-only"])
+@pytest.mark.parametrize("method", ["tsit5", "dopri5"])
+def test_erk_one_call_where_the_time_goes(benchmark, method, grid):
+    """One cndsc_erk_solve call over Case 1's 10 s (no chunks, no Python between them),
+    on the 1 kHz output grid and with the final time alone: the difference is what the
+    dense output and writing its 10 000 rows cost; ``simulate`` on top adds its chunks
+    (test_dopri_case1_10s). rtol 1e-6, atol 1e-8."""
+    import numpy as np
+
+    from cndsc.codegen.host import build_model
+
+    cfg = load_config("case1")
+    prepared = prepare(cfg)
+    cl = prepared.closed_loop
+    model = build_model(cl, 1.0 / cfg.simulation.output_rate, cfg.simulation.step, parts=())
+    x0 = np.asarray(cl.initial_state(), float).ravel()
+    t_out = np.arange(1, 10001) * 1e-3 if grid == "1kHz" else np.array([10.0])
+    out = np.zeros((len(t_out), model.nx))
+    benchmark.group = "erk-one-call-case1-10s"
+
+    def run():
+        solver = model.dopri(1e-6, 1e-8, 10.0, 10 ** 6, method)
+        _, counts, err = solver.solve(0.0, x0, t_out, out)
+        assert err is None
+        return counts
+
+    counts = benchmark.pedantic(run, rounds=30, iterations=1, warmup_rounds=2)
+    benchmark.extra_info.update(nfev=int(counts["nfevals"]), rows=len(t_out))
